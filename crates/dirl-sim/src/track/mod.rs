@@ -1,0 +1,424 @@
+//! Tracks: TORCS track files (and dirl's built-in tracks, written in the same format) turned
+//! into a centre line with elevation, banking, sides and walls, plus the queries the
+//! simulator needs every step: where a point is along and across the track, the distance to
+//! the next curve, and the road edges for the range finders.
+
+mod builtin;
+pub mod geometry;
+mod units;
+pub mod xml;
+
+use std::path::{Path, PathBuf};
+
+pub use builtin::{BUILTIN_TRACKS, DEFAULT_TRACK};
+use geometry::Geometry;
+
+use crate::error::{Result, SimError};
+
+/// Curves with a radius at least this large count as straight for `d1` (m).
+pub const DEFAULT_CURVE_RADIUS_THRESHOLD: f64 = 500.0;
+/// `d1` is capped at this distance (m).
+pub const D1_CAP: f64 = 200.0;
+/// Spacing of the station table used for projection and meshes (at most, m).
+const STATION_SPACING: f64 = 1.0;
+/// Distance beyond the road edge of the barrier where the side width is zero (m).
+pub const DEFAULT_BARRIER_OFFSET: f64 = 5.0;
+
+/// The centre line at one distance from the start.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CenterPose {
+    pub s: f64,
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    /// Direction of travel (rad, counter-clockwise from +x).
+    pub heading: f64,
+    /// Signed curvature (1/m, positive for a left curve).
+    pub curvature: f64,
+    /// Banking (rad, positive when the left edge is higher).
+    pub bank: f64,
+    /// Width of the run-off beyond the left and right road edges (m).
+    pub left_side: f64,
+    pub right_side: f64,
+    pub left_wall: bool,
+    pub right_wall: bool,
+    /// Index of the TORCS segment.
+    pub segment: usize,
+}
+
+/// Where a point lies relative to the track.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrackLocation {
+    /// Distance from the start line along the centre line, in [0, length).
+    pub s: f64,
+    /// Signed distance from the centre line (m, positive to the left).
+    pub lateral: f64,
+    /// Heading of the track at `s` (rad).
+    pub heading: f64,
+    /// Height of the road surface under the point (m).
+    pub z: f64,
+    /// Index into the station table, a hint for the next query.
+    pub station: usize,
+}
+
+/// A point of a road-edge polyline, for the range finders.
+#[derive(Clone, Copy, Debug)]
+struct EdgePoint {
+    s: f64,
+    left: [f64; 2],
+    right: [f64; 2],
+}
+
+/// A loaded track.
+#[derive(Clone, Debug)]
+pub struct Track {
+    pub name: String,
+    /// Where it came from: a file path, or `builtin:<name>`.
+    pub source: String,
+    pub geometry: Geometry,
+    stations: Vec<CenterPose>,
+    station_ds: f64,
+    edges: Vec<EdgePoint>,
+    /// Per segment: whether it is a curve for d1, and the start of the next curve (m, may
+    /// exceed the length: it wraps).
+    segment_is_curve: Vec<bool>,
+    next_curve_start: Vec<f64>,
+}
+
+impl Track {
+    /// Parses TORCS XML text. `source` names it in errors.
+    pub fn from_xml(text: &str, source: &str) -> Result<Self> {
+        let spec = xml::parse_track_xml(text, source)?;
+        let geometry = geometry::build(&spec, source)?;
+        Ok(Self::from_geometry(spec.name, source.to_string(), geometry, DEFAULT_CURVE_RADIUS_THRESHOLD))
+    }
+
+    /// Loads a built-in track by name, an installed TORCS track by name, or a file by path.
+    pub fn load(name_or_path: &str) -> Result<Self> {
+        if let Some(text) = builtin::builtin_xml(name_or_path) {
+            return Self::from_xml(text, &format!("builtin:{name_or_path}"));
+        }
+        let path = Path::new(name_or_path);
+        let looks_like_path = name_or_path.contains('/') || name_or_path.ends_with(".xml");
+        if looks_like_path || path.exists() {
+            return Self::load_file(path);
+        }
+        if let Some(p) = find_installed(name_or_path) {
+            return Self::load_file(&p);
+        }
+        Err(SimError::track(
+            name_or_path,
+            format!(
+                "unknown track name (not built in, not installed, not a file); known names: {}",
+                list_tracks().join(", ")
+            ),
+        ))
+    }
+
+    /// Loads a TORCS track file.
+    pub fn load_file(path: &Path) -> Result<Self> {
+        let source = path.display().to_string();
+        let meta = std::fs::metadata(path).map_err(|e| SimError::track(&source, format!("cannot read: {e}")))?;
+        if meta.is_dir() {
+            return Err(SimError::track(&source, "is a directory, not a track file"));
+        }
+        if meta.len() as usize > xml::MAX_FILE_BYTES {
+            return Err(SimError::track(&source, format!("file is larger than {} MiB", xml::MAX_FILE_BYTES >> 20)));
+        }
+        let bytes = std::fs::read(path).map_err(|e| SimError::track(&source, format!("cannot read: {e}")))?;
+        if bytes.is_empty() {
+            return Err(SimError::track(&source, "file is empty"));
+        }
+        let text = String::from_utf8(bytes).map_err(|_| SimError::track(&source, "not a text file (invalid UTF-8)"))?;
+        Self::from_xml(&text, &source)
+    }
+
+    fn from_geometry(name: String, source: String, geometry: Geometry, curve_threshold: f64) -> Self {
+        let n = ((geometry.length / STATION_SPACING).ceil() as usize).max(8);
+        let station_ds = geometry.length / n as f64;
+        let mut track = Track {
+            name,
+            source,
+            geometry,
+            stations: Vec::new(),
+            station_ds,
+            edges: Vec::new(),
+            segment_is_curve: Vec::new(),
+            next_curve_start: Vec::new(),
+        };
+        track.stations = (0..n).map(|i| track.pose_at(i as f64 * station_ds)).collect();
+        track.set_curve_threshold(curve_threshold);
+        track.edges = track.build_edges();
+        track
+    }
+
+    /// Sets the radius below which a segment counts as a curve for `d1`.
+    pub fn set_curve_threshold(&mut self, threshold: f64) {
+        let segs = &self.geometry.segments;
+        self.segment_is_curve = segs.iter().map(|s| s.turn != 0.0 && s.radius < threshold).collect();
+        let n = segs.len();
+        self.next_curve_start = vec![f64::INFINITY; n];
+        // Walk backwards twice around the ring so every segment sees the next curve ahead.
+        let mut next = f64::INFINITY;
+        for k in (0..2 * n).rev() {
+            let i = k % n;
+            let lap = if k >= n { self.geometry.length } else { 0.0 };
+            self.next_curve_start[i] = next;
+            if self.segment_is_curve[i] {
+                next = segs[i].s0 + lap;
+            }
+        }
+    }
+
+    pub fn length(&self) -> f64 {
+        self.geometry.length
+    }
+
+    pub fn width(&self) -> f64 {
+        self.geometry.width
+    }
+
+    pub fn closure_gap(&self) -> f64 {
+        self.geometry.closure_gap
+    }
+
+    /// The station table: poses every `station_spacing()` metres from the start line.
+    pub fn stations(&self) -> &[CenterPose] {
+        &self.stations
+    }
+
+    pub fn station_spacing(&self) -> f64 {
+        self.station_ds
+    }
+
+    /// The exact centre line at distance `s` (wrapped).
+    pub fn pose_at(&self, s: f64) -> CenterPose {
+        let g = &self.geometry;
+        let s = s.rem_euclid(g.length);
+        let pi = g.piece_index(s);
+        let p = &g.pieces[pi];
+        let u = (s - p.s0).clamp(0.0, p.length);
+        let (x, y, heading) = p.at(u);
+        let seg = &g.segments[p.segment];
+        let useg = s - seg.s0;
+        let (zl, zr) = seg.edge_heights(useg);
+        let (ls, rs) = seg.side_widths(useg);
+        CenterPose {
+            s,
+            x,
+            y,
+            z: 0.5 * (zl + zr),
+            heading,
+            curvature: p.curvature,
+            bank: ((zl - zr) / g.width).atan(),
+            left_side: ls,
+            right_side: rs,
+            left_wall: seg.left_wall,
+            right_wall: seg.right_wall,
+            segment: p.segment,
+        }
+    }
+
+    /// Centre-line points (x, y, z) every `spacing` metres (at least 4 points).
+    pub fn centerline(&self, spacing: f64) -> Vec<[f64; 3]> {
+        let n = ((self.length() / spacing.max(1e-3)).ceil() as usize).max(4);
+        let ds = self.length() / n as f64;
+        (0..n)
+            .map(|i| {
+                let p = self.pose_at(i as f64 * ds);
+                [p.x, p.y, p.z]
+            })
+            .collect()
+    }
+
+    /// Distance along the track from `s` to the start of the next curve: 0 inside a curve,
+    /// capped at [`D1_CAP`].
+    pub fn d1(&self, s: f64) -> f64 {
+        let s = s.rem_euclid(self.length());
+        let seg = self.geometry.pieces[self.geometry.piece_index(s)].segment;
+        if self.segment_is_curve[seg] {
+            return 0.0;
+        }
+        let mut d = self.next_curve_start[seg] - s;
+        if d < 0.0 {
+            d += self.length();
+        }
+        d.min(D1_CAP)
+    }
+
+    /// Where the point (x, y, z) is relative to the track. `hint` is the `station` of a
+    /// recent location of the same car: the search walks from there, so it follows the car
+    /// through crossings and is O(1) per step. Without a hint it searches every station.
+    pub fn locate(&self, x: f64, y: f64, z: f64, hint: Option<usize>) -> TrackLocation {
+        let n = self.stations.len();
+        let mut i = match hint {
+            Some(h) if h < n => h,
+            _ => {
+                let mut best = (f64::INFINITY, 0usize);
+                for (k, st) in self.stations.iter().enumerate() {
+                    let d = (st.x - x).powi(2) + (st.y - y).powi(2) + 4.0 * (st.z - z).powi(2);
+                    if d < best.0 {
+                        best = (d, k);
+                    }
+                }
+                best.1
+            }
+        };
+        // Walk to the station interval [i, i+1] whose normal lines bracket the point:
+        // along_i = (q - p_i) . tangent_i is >= 0 at i and < 0 at i + 1. Unlike projecting
+        // onto chords, this leaves no gaps or overlaps on either side of a curve.
+        let along = |k: usize| {
+            let st = &self.stations[k];
+            (x - st.x) * st.heading.cos() + (y - st.y) * st.heading.sin()
+        };
+        let mut fa = along(i);
+        let mut fb = along((i + 1) % n);
+        for _ in 0..n {
+            if fa < 0.0 {
+                i = (i + n - 1) % n;
+                fb = fa;
+                fa = along(i);
+            } else if fb >= 0.0 {
+                i = (i + 1) % n;
+                fa = fb;
+                fb = along((i + 1) % n);
+            } else {
+                break;
+            }
+        }
+        let t = if fa - fb > 0.0 { (fa / (fa - fb)).clamp(0.0, 1.0) } else { 0.0 };
+        let mut s = ((i as f64 + t) * self.station_ds).rem_euclid(self.length());
+        // Two Newton steps on the exact centre line make s exact within a piece.
+        let mut p = self.pose_at(s);
+        for _ in 0..2 {
+            let (c, sn) = (p.heading.cos(), p.heading.sin());
+            let lat = -(x - p.x) * sn + (y - p.y) * c;
+            let step = ((x - p.x) * c + (y - p.y) * sn) / (1.0 - p.curvature * lat).max(0.1);
+            s = (s + step.clamp(-self.station_ds, self.station_ds)).rem_euclid(self.length());
+            p = self.pose_at(s);
+        }
+        let (c, sn) = (p.heading.cos(), p.heading.sin());
+        let lateral = -(x - p.x) * sn + (y - p.y) * c;
+        TrackLocation { s, lateral, heading: p.heading, z: p.z + lateral * p.bank.tan(), station: i }
+    }
+
+    fn build_edges(&self) -> Vec<EdgePoint> {
+        let half = self.width() / 2.0;
+        let edge = |p: &CenterPose| {
+            let (nx, ny) = (-p.heading.sin(), p.heading.cos());
+            EdgePoint { s: p.s, left: [p.x + nx * half, p.y + ny * half], right: [p.x - nx * half, p.y - ny * half] }
+        };
+        let mut out = vec![edge(&self.stations[0])];
+        let mut last_heading = self.stations[0].heading;
+        let mut last_s = 0.0;
+        for st in &self.stations[1..] {
+            // Keep a point every degree of turning, and at least every 50 m.
+            if (st.heading - last_heading).abs() > 0.0175 || st.s - last_s > 50.0 {
+                out.push(edge(st));
+                last_heading = st.heading;
+                last_s = st.s;
+            }
+        }
+        out
+    }
+
+    /// Range finders: the distance from (x, y) to the road edges along each absolute
+    /// direction in `directions` (rad), at most `max_range`. Rays that hit nothing read
+    /// `max_range`. `s` is the point's distance along the track (from [`Track::locate`]).
+    pub fn range_finders(&self, x: f64, y: f64, s: f64, directions: &[f64], max_range: f64, out: &mut [f64]) {
+        debug_assert_eq!(directions.len(), out.len());
+        out.iter_mut().for_each(|o| *o = max_range);
+        let dirs: Vec<(f64, f64)> = directions.iter().map(|a| (a.cos(), a.sin())).collect();
+        let len = self.length();
+        let m = self.edges.len();
+        // Start a little behind the car and walk ahead far enough for the longest ray.
+        let back = max_range + self.width();
+        let start_s = (s - back).rem_euclid(len);
+        let mut k = match self.edges.binary_search_by(|e| e.s.partial_cmp(&start_s).unwrap()) {
+            Ok(k) => k,
+            Err(k) => k.saturating_sub(1),
+        };
+        let mut walked = 0.0;
+        let span = back + 2.0 * max_range + self.width();
+        let mut prev_s = self.edges[k].s;
+        for _ in 0..m {
+            let a = &self.edges[k];
+            let b = &self.edges[(k + 1) % m];
+            let mut ds = b.s - prev_s;
+            if ds < 0.0 {
+                ds += len;
+            }
+            walked += ds;
+            prev_s = b.s;
+            let worst = out.iter().cloned().fold(0.0f64, f64::max);
+            for (p, q) in [(a.left, b.left), (a.right, b.right)] {
+                if point_segment_distance(x, y, p, q) > worst {
+                    continue;
+                }
+                let (ex, ey) = (q[0] - p[0], q[1] - p[1]);
+                let (wx, wy) = (p[0] - x, p[1] - y);
+                for (o, &(dx, dy)) in out.iter_mut().zip(&dirs) {
+                    let denom = dx * ey - dy * ex;
+                    if denom.abs() < 1e-12 {
+                        continue;
+                    }
+                    let t = (wx * ey - wy * ex) / denom;
+                    let u = (wx * dy - wy * dx) / denom;
+                    if t >= 0.0 && (0.0..=1.0).contains(&u) && t < *o {
+                        *o = t;
+                    }
+                }
+            }
+            if walked > span {
+                break;
+            }
+            k = (k + 1) % m;
+        }
+    }
+}
+
+fn point_segment_distance(x: f64, y: f64, p: [f64; 2], q: [f64; 2]) -> f64 {
+    let (ex, ey) = (q[0] - p[0], q[1] - p[1]);
+    let l2 = ex * ex + ey * ey;
+    let t = if l2 > 0.0 { (((x - p[0]) * ex + (y - p[1]) * ey) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    ((p[0] + t * ex - x).powi(2) + (p[1] + t * ey - y).powi(2)).sqrt()
+}
+
+/// Where installed TORCS tracks live (Debian's torcs-data), searched by name.
+pub const TORCS_TRACK_DIRS: &[&str] = &["/usr/share/games/torcs/tracks", "/usr/local/share/games/torcs/tracks"];
+
+fn installed_track_files() -> Vec<(String, PathBuf)> {
+    let mut out = Vec::new();
+    let extra = std::env::var("DIRL_TORCS_TRACKS").ok();
+    let dirs = extra.iter().map(String::as_str).chain(TORCS_TRACK_DIRS.iter().copied());
+    for root in dirs {
+        let Ok(categories) = std::fs::read_dir(root) else { continue };
+        for cat in categories.flatten() {
+            let Ok(tracks) = std::fs::read_dir(cat.path()) else { continue };
+            for t in tracks.flatten() {
+                let name = t.file_name().to_string_lossy().to_string();
+                let file = t.path().join(format!("{name}.xml"));
+                if file.is_file() {
+                    out.push((name, file));
+                }
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn find_installed(name: &str) -> Option<PathBuf> {
+    installed_track_files().into_iter().find(|(n, _)| n == name).map(|(_, p)| p)
+}
+
+/// Names of the built-in tracks, then of installed TORCS tracks.
+pub fn list_tracks() -> Vec<String> {
+    let mut names: Vec<String> = BUILTIN_TRACKS.iter().map(|s| s.to_string()).collect();
+    for (n, _) in installed_track_files() {
+        if !names.contains(&n) {
+            names.push(n);
+        }
+    }
+    names
+}

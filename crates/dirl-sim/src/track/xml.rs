@@ -1,0 +1,366 @@
+//! Reading TORCS track XML (`params` files, version 4) into a [`TrackSpec`]: the main track's
+//! width and sides and its list of segments, every number converted to SI by its `unit`.
+//!
+//! TORCS files start with a DOCTYPE that declares external entities (`&default-surfaces;`,
+//! `&default-objects;`) pointing at other files. We never read them: the parser (roxmltree)
+//! has no file or network access of its own, and our entity resolver answers every external
+//! entity with empty text. Internal entities are expanded by roxmltree, which refuses
+//! reference loops; a node limit bounds the memory any file can make us use.
+
+use super::units::to_si_factor;
+use crate::error::{Result, SimError};
+
+/// Upper bounds that keep a hostile or broken file from exhausting memory or time.
+pub const MAX_FILE_BYTES: usize = 16 << 20;
+pub const MAX_SEGMENTS: usize = 20_000;
+const MAX_XML_NODES: u32 = 2_000_000;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SegmentShape {
+    Straight { length: f64 },
+    /// A curve; `turn` is +1 for `lft`, -1 for `rgt`. `arc` in rad, radii in m.
+    Curve { turn: f64, radius: f64, end_radius: f64, arc: f64 },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Profil {
+    Spline,
+    Linear,
+}
+
+/// Width overrides of a side (`Left Side` / `Right Side`) in one segment or the main track.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SideSpec {
+    pub width: Option<f64>,
+    pub start_width: Option<f64>,
+    pub end_width: Option<f64>,
+}
+
+/// One segment of `Track Segments`, with every attribute dirl uses. `None` = not given.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SegmentSpec {
+    pub name: String,
+    pub shape: SegmentShape,
+    pub z_start: Option<f64>,
+    pub z_end: Option<f64>,
+    pub z_start_left: Option<f64>,
+    pub z_start_right: Option<f64>,
+    pub z_end_left: Option<f64>,
+    pub z_end_right: Option<f64>,
+    pub grade: Option<f64>,
+    pub banking_start: Option<f64>,
+    pub banking_end: Option<f64>,
+    pub profil: Profil,
+    pub profil_steps: Option<f64>,
+    pub profil_steps_length: Option<f64>,
+    pub tangent_start: Option<f64>,
+    pub tangent_end: Option<f64>,
+    pub tangent_start_left: Option<f64>,
+    pub tangent_end_left: Option<f64>,
+    pub tangent_start_right: Option<f64>,
+    pub tangent_end_right: Option<f64>,
+    pub left_side: SideSpec,
+    pub right_side: SideSpec,
+    /// `style` of the segment's `Left Barrier` / `Right Barrier` section, if any.
+    pub left_barrier: Option<String>,
+    pub right_barrier: Option<String>,
+}
+
+/// What a track file says about its main track.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrackSpec {
+    pub name: String,
+    pub category: String,
+    pub width: f64,
+    /// Main track `profil steps length` (0 when absent, as in TORCS).
+    pub profil_steps_length: f64,
+    pub left_side: SideSpec,
+    pub right_side: SideSpec,
+    pub left_barrier: Option<String>,
+    pub right_barrier: Option<String>,
+    pub segments: Vec<SegmentSpec>,
+}
+
+fn section<'a, 'i>(node: roxmltree::Node<'a, 'i>, name: &str) -> Option<roxmltree::Node<'a, 'i>> {
+    node.children()
+        .find(|c| c.has_tag_name("section") && c.attribute("name").is_some_and(|n| n.eq_ignore_ascii_case(name)))
+}
+
+struct Ctx<'s> {
+    source: &'s str,
+    where_: String,
+}
+
+impl Ctx<'_> {
+    fn err(&self, msg: impl std::fmt::Display) -> SimError {
+        SimError::track(self.source, format!("{}: {msg}", self.where_))
+    }
+
+    /// The SI value of `<attnum name=...>` directly inside `node`, if present.
+    fn num(&self, node: roxmltree::Node, name: &str) -> Result<Option<f64>> {
+        let Some(att) = node
+            .children()
+            .find(|c| c.has_tag_name("attnum") && c.attribute("name") == Some(name))
+        else {
+            return Ok(None);
+        };
+        let raw = att.attribute("val").ok_or_else(|| self.err(format!("attnum \"{name}\" has no val")))?;
+        let v: f64 = raw
+            .trim()
+            .parse()
+            .map_err(|_| self.err(format!("attnum \"{name}\" has a value that is not a number: {raw:?}")))?;
+        if !v.is_finite() {
+            return Err(self.err(format!("attnum \"{name}\" is not finite: {raw:?}")));
+        }
+        let unit = att.attribute("unit").unwrap_or("");
+        let f = to_si_factor(unit).ok_or_else(|| self.err(format!("attnum \"{name}\" has an unknown unit {unit:?}")))?;
+        Ok(Some(v * f))
+    }
+
+    fn str_<'a>(&self, node: roxmltree::Node<'a, '_>, name: &str) -> Option<&'a str> {
+        node.children()
+            .find(|c| c.has_tag_name("attstr") && c.attribute("name") == Some(name))
+            .and_then(|a| a.attribute("val"))
+    }
+
+    fn side(&self, node: roxmltree::Node, name: &str) -> Result<SideSpec> {
+        let Some(s) = section(node, name) else { return Ok(SideSpec::default()) };
+        let spec = SideSpec {
+            width: self.num(s, "width")?,
+            start_width: self.num(s, "start width")?,
+            end_width: self.num(s, "end width")?,
+        };
+        for w in [spec.width, spec.start_width, spec.end_width].into_iter().flatten() {
+            if !(0.0..=1000.0).contains(&w) {
+                return Err(self.err(format!("{name} width {w} m is out of range 0..1000")));
+            }
+        }
+        Ok(spec)
+    }
+
+    fn barrier(&self, node: roxmltree::Node, name: &str) -> Option<String> {
+        section(node, name).map(|s| self.str_(s, "style").unwrap_or("wall").to_string())
+    }
+}
+
+/// Parses the text of a TORCS track file. `source` names the file in error messages.
+pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
+    if text.len() > MAX_FILE_BYTES {
+        return Err(SimError::track(source, format!("file is larger than {} MiB", MAX_FILE_BYTES >> 20)));
+    }
+    // External entities resolve to nothing: we never open the files (or URLs) they name.
+    let no_external = |_public_id: Option<&str>, _uri: &str| Ok(Some(""));
+    let opts = roxmltree::ParsingOptions {
+        allow_dtd: true,
+        nodes_limit: MAX_XML_NODES,
+        entity_resolver: Some(&no_external),
+    };
+    let doc = roxmltree::Document::parse_with_options(text, opts)
+        .map_err(|e| SimError::track(source, format!("not a well-formed XML file: {e}")))?;
+    let root = doc.root_element();
+    let mut ctx = Ctx { source, where_: "file".to_string() };
+    if !root.has_tag_name("params") {
+        return Err(ctx.err(format!("root element is <{}>, expected <params>", root.tag_name().name())));
+    }
+    let header_name = section(root, "Header").and_then(|h| ctx.str_(h, "name")).map(str::to_string);
+    let category = section(root, "Header").and_then(|h| ctx.str_(h, "category")).unwrap_or("").to_string();
+    let main = section(root, "Main Track").ok_or_else(|| ctx.err("no <section name=\"Main Track\">"))?;
+    ctx.where_ = "Main Track".into();
+    let width = ctx.num(main, "width")?.ok_or_else(|| ctx.err("no \"width\""))?;
+    if !(1.0..=200.0).contains(&width) {
+        return Err(ctx.err(format!("width {width} m is out of range 1..200")));
+    }
+    let profil_steps_length = ctx.num(main, "profil steps length")?.unwrap_or(0.0);
+    if !(0.0..=1e5).contains(&profil_steps_length) {
+        return Err(ctx.err(format!("profil steps length {profil_steps_length} is out of range")));
+    }
+    let left_side = ctx.side(main, "Left Side")?;
+    let right_side = ctx.side(main, "Right Side")?;
+    let left_barrier = ctx.barrier(main, "Left Barrier");
+    let right_barrier = ctx.barrier(main, "Right Barrier");
+    let list = section(main, "Track Segments")
+        .or_else(|| section(main, "segments"))
+        .ok_or_else(|| ctx.err("no segment list (section \"Track Segments\" or \"segments\")"))?;
+
+    let mut segments = Vec::new();
+    for (index, seg) in list.children().filter(|c| c.has_tag_name("section")).enumerate() {
+        if segments.len() >= MAX_SEGMENTS {
+            return Err(ctx.err(format!("more than {MAX_SEGMENTS} segments")));
+        }
+        let name = seg.attribute("name").unwrap_or("").to_string();
+        ctx.where_ = format!("segment {index} \"{name}\"");
+        let kind = ctx.str_(seg, "type").ok_or_else(|| ctx.err("no \"type\""))?;
+        let shape = match kind {
+            "str" => {
+                let length = ctx.num(seg, "lg")?.ok_or_else(|| ctx.err("straight without \"lg\""))?;
+                if !(length > 0.0 && length <= 1e5) {
+                    return Err(ctx.err(format!("length {length} m is out of range (0, 100000]")));
+                }
+                SegmentShape::Straight { length }
+            }
+            "lft" | "rgt" => {
+                let radius = ctx.num(seg, "radius")?.ok_or_else(|| ctx.err("curve without \"radius\""))?;
+                let end_radius = ctx.num(seg, "end radius")?.unwrap_or(radius);
+                let arc = ctx.num(seg, "arc")?.ok_or_else(|| ctx.err("curve without \"arc\""))?;
+                for (what, r) in [("radius", radius), ("end radius", end_radius)] {
+                    if !(r >= 0.5 && r <= 1e5) {
+                        return Err(ctx.err(format!("{what} {r} m is out of range [0.5, 100000]")));
+                    }
+                }
+                if !(arc > 0.0 && arc <= 4.0 * std::f64::consts::TAU) {
+                    return Err(ctx.err(format!("arc {arc} rad is out of range (0, 8 pi]")));
+                }
+                let turn = if kind == "lft" { 1.0 } else { -1.0 };
+                SegmentShape::Curve { turn, radius, end_radius, arc }
+            }
+            other => return Err(ctx.err(format!("unknown type {other:?} (expected str, lft or rgt)"))),
+        };
+        let profil = match ctx.str_(seg, "profil") {
+            None | Some("spline") => Profil::Spline,
+            Some("linear") => Profil::Linear,
+            Some(other) => return Err(ctx.err(format!("unknown profil {other:?}"))),
+        };
+        let profil_steps = ctx.num(seg, "profil steps")?;
+        if let Some(n) = profil_steps {
+            if !(1.0..=10_000.0).contains(&n) {
+                return Err(ctx.err(format!("profil steps {n} is out of range 1..10000")));
+            }
+        }
+        let spec = SegmentSpec {
+            name,
+            shape,
+            z_start: ctx.num(seg, "z start")?,
+            z_end: ctx.num(seg, "z end")?,
+            z_start_left: ctx.num(seg, "z start left")?,
+            z_start_right: ctx.num(seg, "z start right")?,
+            z_end_left: ctx.num(seg, "z end left")?,
+            z_end_right: ctx.num(seg, "z end right")?,
+            grade: ctx.num(seg, "grade")?,
+            banking_start: ctx.num(seg, "banking start")?,
+            banking_end: ctx.num(seg, "banking end")?,
+            profil,
+            profil_steps,
+            profil_steps_length: ctx.num(seg, "profil steps length")?,
+            tangent_start: ctx.num(seg, "profil start tangent")?,
+            tangent_end: ctx.num(seg, "profil end tangent")?,
+            tangent_start_left: ctx.num(seg, "profil start tangent left")?,
+            tangent_end_left: ctx.num(seg, "profil end tangent left")?,
+            tangent_start_right: ctx.num(seg, "profil start tangent right")?,
+            tangent_end_right: ctx.num(seg, "profil end tangent right")?,
+            left_side: ctx.side(seg, "Left Side")?,
+            right_side: ctx.side(seg, "Right Side")?,
+            left_barrier: ctx.barrier(seg, "Left Barrier"),
+            right_barrier: ctx.barrier(seg, "Right Barrier"),
+        };
+        for (what, z) in [("z start", spec.z_start), ("z end", spec.z_end)] {
+            if z.is_some_and(|z| z.abs() > 1e4) {
+                return Err(ctx.err(format!("{what} is out of range +-10000 m")));
+            }
+        }
+        for (what, b) in [("banking start", spec.banking_start), ("banking end", spec.banking_end)] {
+            if b.is_some_and(|b| b.abs() >= 1.5) {
+                return Err(ctx.err(format!("{what} {} rad is out of range (-1.5, 1.5)", b.unwrap())));
+            }
+        }
+        segments.push(spec);
+    }
+    ctx.where_ = "Track Segments".into();
+    if segments.is_empty() {
+        return Err(ctx.err("the segment list is empty"));
+    }
+    Ok(TrackSpec {
+        name: header_name.unwrap_or_else(|| source.to_string()),
+        category,
+        width,
+        profil_steps_length,
+        left_side,
+        right_side,
+        left_barrier,
+        right_barrier,
+        segments,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wrap(segments: &str) -> String {
+        format!(
+            r#"<?xml version="1.0"?>
+<!DOCTYPE params SYSTEM "params.dtd" [
+<!ENTITY default-surfaces SYSTEM "/etc/passwd">
+]>
+<params name="t"><section name="Header"><attstr name="name" val="Test"/></section>
+<section name="Surfaces">&default-surfaces;</section>
+<section name="Main Track"><attnum name="width" val="12"/>
+<section name="Track Segments">{segments}</section></section></params>"#
+        )
+    }
+
+    #[test]
+    fn external_entities_are_dropped_not_read() {
+        let spec = parse_track_xml(
+            &wrap(r#"<section name="a"><attstr name="type" val="str"/><attnum name="lg" val="100"/></section>"#),
+            "t.xml",
+        )
+        .unwrap();
+        assert_eq!(spec.name, "Test");
+        assert_eq!(spec.segments.len(), 1);
+    }
+
+    #[test]
+    fn units_are_converted() {
+        let spec = parse_track_xml(
+            &wrap(
+                r#"<section name="a"><attstr name="type" val="str"/><attnum name="lg" unit="ft" val="100"/>
+                   <attnum name="grade" unit="%" val="4"/></section>
+                   <section name="b"><attstr name="type" val="rgt"/><attnum name="radius" unit="cm" val="5000"/>
+                   <attnum name="arc" unit="deg" val="90"/></section>"#,
+            ),
+            "t.xml",
+        )
+        .unwrap();
+        assert_eq!(spec.segments[0].shape, SegmentShape::Straight { length: 30.48 });
+        assert!((spec.segments[0].grade.unwrap() - 0.04).abs() < 1e-12);
+        match spec.segments[1].shape {
+            SegmentShape::Curve { turn, radius, end_radius, arc } => {
+                assert_eq!(turn, -1.0);
+                assert!((radius - 50.0).abs() < 1e-9 && (end_radius - 50.0).abs() < 1e-9);
+                assert!((arc - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+            }
+            _ => panic!("expected a curve"),
+        }
+    }
+
+    #[test]
+    fn errors_name_the_segment() {
+        let e = parse_track_xml(
+            &wrap(r#"<section name="bad one"><attstr name="type" val="lft"/><attnum name="arc" val="1"/></section>"#),
+            "t.xml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("t.xml") && e.contains("bad one") && e.contains("radius"), "{e}");
+        let e = parse_track_xml(
+            &wrap(r#"<section name="s"><attstr name="type" val="str"/><attnum name="lg" val="abc"/></section>"#),
+            "t.xml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("segment 0 \"s\"") && e.contains("not a number"), "{e}");
+        assert!(parse_track_xml("<params", "x").unwrap_err().to_string().contains("well-formed"));
+        assert!(parse_track_xml(&wrap(""), "x").unwrap_err().to_string().contains("empty"));
+    }
+
+    #[test]
+    fn entity_expansion_bombs_are_refused() {
+        let mut dtd = String::from("<!ENTITY a0 \"xxxxxxxxxx\">\n");
+        for i in 1..12 {
+            let p = i - 1;
+            dtd.push_str(&format!("<!ENTITY a{i} \"&a{p};&a{p};&a{p};&a{p};&a{p};&a{p};&a{p};&a{p};&a{p};&a{p};\">\n"));
+        }
+        let text = format!("<?xml version=\"1.0\"?><!DOCTYPE params [{dtd}]><params>&a11;</params>");
+        assert!(parse_track_xml(&text, "bomb.xml").is_err());
+    }
+}

@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# Sets up everything dirl needs on a fresh Debian machine, idempotently:
+#   1. the Debian packages (only those missing; apt runs only when one is),
+#   2. a Python virtual environment (default .venv, or $DIRL_VENV) with the Python packages
+#      (pip runs only when requirements/*.txt changed since the last run),
+#   3. the Rust extension `dirl._core`, built by maturin in release mode into that venv
+#      (cargo rebuilds only what changed; set CARGO_TARGET_DIR to share builds between clones).
+# A second run on the same machine takes seconds.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+VENV="${DIRL_VENV:-$ROOT/.venv}"
+PROFILE="${DIRL_PROFILE:-main}"   # "main" or "test": which requirements file to install
+cd "$ROOT"
+
+log() { printf '[setup] %s\n' "$*"; }
+
+# --- 1. Debian packages -------------------------------------------------------------
+APT_PACKAGES=$(grep -v '^\s*#' requirements/apt.txt | xargs || true)
+missing=()
+for p in $APT_PACKAGES; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+    SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+    log "installing Debian packages: ${missing[*]}"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+
+command -v cargo >/dev/null || { echo "cargo not found: install Rust (rustup) first" >&2; exit 1; }
+
+# --- 2. Python virtual environment --------------------------------------------------
+PY="${PYTHON:-python3}"
+if [ ! -x "$VENV/bin/python" ]; then
+    log "creating virtual environment $VENV"
+    "$PY" -m venv "$VENV"
+fi
+REQ_FILES=(requirements/main.txt)
+[ "$PROFILE" = "test" ] && REQ_FILES+=(requirements/test.txt)
+stamp="$VENV/.dirl-requirements.sha256"
+want=$(cat "${REQ_FILES[@]}" | sha256sum | cut -d' ' -f1)
+if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+    log "installing Python packages (${REQ_FILES[*]})"
+    "$VENV/bin/python" -m pip install -q --upgrade pip
+    for f in "${REQ_FILES[@]}"; do "$VENV/bin/python" -m pip install -q -r "$f"; done
+    echo "$want" > "$stamp"
+fi
+
+# --- 3. The Rust extension ----------------------------------------------------------
+log "building dirl._core (maturin, release)"
+VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" develop --release -q 2>&1 \
+    | grep -vE '^(📦|🔗|🐍|⚠️  Warning: Couldn.t find the symbol|🛠|📖|✏️|🔨)' || true
+"$VENV/bin/python" -c "import dirl._core" || { echo "dirl._core failed to import" >&2; exit 1; }
+log "ready: $VENV"

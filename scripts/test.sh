@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Sets up (scripts/setup.sh) and runs every test: the Rust crates' tests, then pytest.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+DIRL_PROFILE=test bash scripts/setup.sh
+VENV="${DIRL_VENV:-$ROOT/.venv}"
+echo "[test] cargo test"
+cargo test --release -q --workspace --exclude dirl-py
+echo "[test] pytest"
+"$VENV/bin/python" -m pytest -q "$@"
