@@ -89,7 +89,28 @@ def seg_xml(i, s):
     return "\n".join(lines)
 
 
+def min_clearance(segs, skip=90.0):
+    """Smallest distance between two points of the centre line more than `skip` m apart along it."""
+    pts, x, y, h, s = [], 0.0, 0.0, 0.0, 0.0
+    for seg in segs:
+        for length, k in steps_of(seg):
+            n = max(1, int(length / 3))
+            for j in range(n):
+                px, py, _ = advance(x, y, h, length * j / n, k)
+                pts.append((s + length * j / n, px, py))
+            x, y, h = advance(x, y, h, length, k)
+            s += length
+    best = math.inf
+    for i, (si, xi, yi) in enumerate(pts):
+        for sj, xj, yj in pts[i + 1:]:
+            if min(abs(si - sj), s - abs(si - sj)) > skip:
+                best = min(best, math.hypot(xi - xj, yi - yj))
+    return best
+
+
 def write(name, title, desc, width, side, segs):
+    clearance = min_clearance(segs)
+    assert clearance > width + 2 * side + 10, f"{name}: parts of the track are only {clearance:.1f} m apart"
     body = "\n".join(seg_xml(i, s) for i, s in enumerate(segs))
     total = sum(l for s in segs for l, _ in steps_of(s))
     text = f"""<?xml version="1.0" encoding="UTF-8"?>
@@ -118,7 +139,7 @@ def write(name, title, desc, width, side, segs):
 </params>
 """
     (OUT / f"{name}.xml").write_text(text)
-    print(f"{name}: {len(segs)} segments, {total:.2f} m")
+    print(f"{name}: {len(segs)} segments, {total:.2f} m, clearance {clearance:.1f} m")
 
 
 D = math.radians
@@ -133,8 +154,8 @@ speedway = [
     S("run to line", 150, z_end=0, bank_end=0),
 ]
 technical = [
-    S("start", 180), R("t1", 45, 90), S("a", 120), L("t2", 30, 120), R("t3", 60, 60), S("b", 90),
-    L("hairpin", 18, 180), S("c"), R("t5", 40, 75), L("t6", 80, 45), S("d", 140), L("t7", 35, 80),
+    S("start", 200), R("t1", 45, 90), S("a", 200), L("t2", 30, 90), R("t3", 60, 60), S("b", 90),
+    L("hairpin", 25, 180), S("c"), R("t5", 80, 75), L("t6", 80, 45), S("d", 60), L("t7", 35, 80),
     R("chicane a", 50, 35), L("chicane b", 50, 35), S("e"), L("t9", 60, 110),
 ]
 spirals = [

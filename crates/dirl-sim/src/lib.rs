@@ -12,15 +12,15 @@
 //! - [`expert`]: a privileged driver that labels any state.
 //! - [`env`] and [`vec_env`]: episodes, and a batch of them stepped in parallel.
 
-//pub mod car;
-//pub mod env;
+pub mod car;
+pub mod env;
 pub mod error;
-//pub mod expert;
-//pub mod physics;
-//pub mod reward;
-//pub mod sensors;
+pub mod expert;
+pub mod physics;
+pub mod reward;
+pub mod sensors;
 pub mod track;
-//pub mod vec_env;
+pub mod vec_env;
 
 pub use error::{Result, SimError};
 pub use track::Track;

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- dirl Technical: a built-in track of dirl, designed by scripts/design_builtin_tracks.py.
-     Technical road course with tight curves, a hairpin and a chicane. Length 1455.45 m. Same format as TORCS's track files. -->
+     Technical road course with tight curves, a hairpin and a chicane. Length 1737.50 m. Same format as TORCS's track files. -->
 <!DOCTYPE params SYSTEM "params.dtd">
 <params name="dirl Technical" type="param" mode="mw">
   <section name="Header">
@@ -20,7 +20,7 @@
     <section name="Track Segments">
       <section name="start">
         <attstr name="type" val="str"/>
-        <attnum name="lg" unit="m" val="180.000000"/>
+        <attnum name="lg" unit="m" val="200.000000"/>
       </section>
       <section name="t1">
         <attstr name="type" val="rgt"/>
@@ -30,12 +30,12 @@
       </section>
       <section name="a">
         <attstr name="type" val="str"/>
-        <attnum name="lg" unit="m" val="120.000000"/>
+        <attnum name="lg" unit="m" val="200.000000"/>
       </section>
       <section name="t2">
         <attstr name="type" val="lft"/>
         <attnum name="radius" unit="m" val="30"/>
-        <attnum name="arc" unit="deg" val="120.000000"/>
+        <attnum name="arc" unit="deg" val="90.000000"/>
         <attnum name="profil steps" val="1"/>
       </section>
       <section name="t3">
@@ -50,17 +50,17 @@
       </section>
       <section name="hairpin">
         <attstr name="type" val="lft"/>
-        <attnum name="radius" unit="m" val="18"/>
+        <attnum name="radius" unit="m" val="25"/>
         <attnum name="arc" unit="deg" val="180.000000"/>
         <attnum name="profil steps" val="1"/>
       </section>
       <section name="c">
         <attstr name="type" val="str"/>
-        <attnum name="lg" unit="m" val="210.434707"/>
+        <attnum name="lg" unit="m" val="177.927678"/>
       </section>
       <section name="t5">
         <attstr name="type" val="rgt"/>
-        <attnum name="radius" unit="m" val="40"/>
+        <attnum name="radius" unit="m" val="80"/>
         <attnum name="arc" unit="deg" val="75.000000"/>
         <attnum name="profil steps" val="1"/>
       </section>
@@ -72,7 +72,7 @@
       </section>
       <section name="d">
         <attstr name="type" val="str"/>
-        <attnum name="lg" unit="m" val="140.000000"/>
+        <attnum name="lg" unit="m" val="60.000000"/>
       </section>
       <section name="t7">
         <attstr name="type" val="lft"/>
@@ -94,12 +94,12 @@
       </section>
       <section name="e">
         <attstr name="type" val="str"/>
-        <attnum name="lg" unit="m" val="69.413244"/>
+        <attnum name="lg" unit="m" val="273.918272"/>
       </section>
       <section name="t9">
         <attstr name="type" val="lft"/>
         <attnum name="radius" unit="m" val="60"/>
-        <attnum name="arc" unit="deg" val="160.000000"/>
+        <attnum name="arc" unit="deg" val="190.000000"/>
         <attnum name="profil steps" val="1"/>
       </section>
     </section>

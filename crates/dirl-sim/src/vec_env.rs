@@ -1,0 +1,178 @@
+//! A batch of independent cars stepped together, in parallel on a rayon pool.
+//!
+//! Auto-reset follows gymnasium's NEXT_STEP mode: the step on which a car's episode ends
+//! returns its final observation with `terminated` or `truncated` set; the next call to
+//! [`VecEnv::step`] resets that car (its action is ignored) and returns the first
+//! observation of the new episode with reward 0 and both flags false.
+//!
+//! Determinism: each car owns its world and its random generator (seeded from the batch seed
+//! and its index), and writes only its own rows of the outputs, so results do not depend on
+//! the number of threads or on how rayon splits the work.
+
+use std::sync::Arc;
+
+use rayon::prelude::*;
+
+use crate::env::{Env, EnvConfig, EnvInfo, StepOutcome};
+use crate::error::{Result, SimError};
+use crate::sensors::SENSOR_COUNT;
+
+/// Most cars one batch may have.
+pub const MAX_ENVS: usize = 65_536;
+
+/// The seed of car `index` of a batch seeded with `seed` (SplitMix64 of both).
+pub fn env_seed(seed: u64, index: usize) -> u64 {
+    let mut z = seed ^ (index as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Per-car outputs of a step, one row per car. The binding crate points these at the numpy
+/// arrays it returns.
+pub struct StepOutputs<'a> {
+    pub sensors: &'a mut [f32],
+    pub rewards: &'a mut [f32],
+    pub terminated: &'a mut [bool],
+    pub truncated: &'a mut [bool],
+    pub infos: &'a mut [EnvInfo],
+}
+
+pub struct VecEnv {
+    envs: Vec<Env>,
+    /// Cars whose episode ended on the last step, to be reset on the next.
+    pending_reset: Vec<bool>,
+    pool: rayon::ThreadPool,
+    seed: u64,
+}
+
+impl VecEnv {
+    /// `threads`: worker threads (None: one per core).
+    pub fn new(cfg: EnvConfig, num_envs: usize, seed: u64, threads: Option<usize>) -> Result<Self> {
+        cfg.validate()?;
+        if num_envs == 0 || num_envs > MAX_ENVS {
+            return Err(SimError::invalid(format!("num_envs must be in 1..={MAX_ENVS}, got {num_envs}")));
+        }
+        let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+        if threads == 0 || threads > 1024 {
+            return Err(SimError::invalid(format!("threads must be in 1..=1024, got {threads}")));
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .thread_name(|i| format!("dirl-env-{i}"))
+            .build()
+            .map_err(|e| SimError::invalid(format!("cannot start {threads} threads: {e}")))?;
+        let cfg = Arc::new(cfg);
+        let envs = pool.install(|| (0..num_envs).into_par_iter().map(|i| Env::new(cfg.clone(), env_seed(seed, i))).collect());
+        Ok(VecEnv { envs, pending_reset: vec![false; num_envs], pool, seed })
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    pub fn config(&self) -> &Arc<EnvConfig> {
+        self.envs[0].config()
+    }
+
+    pub fn envs(&self) -> &[Env] {
+        &self.envs
+    }
+
+    /// Mutable access to one car (to place it in a chosen state, for tests and tools).
+    pub fn env_mut(&mut self, index: usize) -> &mut Env {
+        self.pending_reset[index] = false;
+        &mut self.envs[index]
+    }
+
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    /// Resets every car; with `seed`, re-seeds the batch (car i gets `env_seed(seed, i)`).
+    pub fn reset(&mut self, seed: Option<u64>, out: StepOutputs<'_>) {
+        if let Some(s) = seed {
+            self.seed = s;
+        }
+        let base = seed;
+        self.pending_reset.iter_mut().for_each(|p| *p = false);
+        let StepOutputs { sensors, rewards, terminated, truncated, infos } = out;
+        self.pool.install(|| {
+            self.envs
+                .par_iter_mut()
+                .zip(sensors.par_chunks_mut(SENSOR_COUNT))
+                .zip(infos.par_iter_mut())
+                .enumerate()
+                .for_each(|(i, ((env, sens), info))| {
+                    env.reset(base.map(|s| env_seed(s, i)));
+                    env.sensors().write(sens);
+                    *info = *env.info();
+                });
+        });
+        rewards.iter_mut().for_each(|r| *r = 0.0);
+        terminated.iter_mut().for_each(|t| *t = false);
+        truncated.iter_mut().for_each(|t| *t = false);
+    }
+
+    /// Checks a batch of actions: `num_envs * 3` finite numbers.
+    pub fn check_actions(&self, actions: &[f32]) -> Result<()> {
+        let n = self.envs.len();
+        if actions.len() != 3 * n {
+            return Err(SimError::invalid(format!(
+                "actions must hold {n} x 3 values (steer, throttle, brake), got {}",
+                actions.len()
+            )));
+        }
+        if let Some(i) = actions.iter().position(|a| !a.is_finite()) {
+            return Err(SimError::invalid(format!(
+                "action of env {} ({}) is not finite: {}",
+                i / 3,
+                ["steer", "throttle", "brake"][i % 3],
+                actions[i]
+            )));
+        }
+        Ok(())
+    }
+
+    /// Steps every car with its row of `actions` (steer, throttle, brake).
+    pub fn step(&mut self, actions: &[f32], out: StepOutputs<'_>) -> Result<()> {
+        self.check_actions(actions)?;
+        let StepOutputs { sensors, rewards, terminated, truncated, infos } = out;
+        let pending = &mut self.pending_reset;
+        self.pool.install(|| {
+            self.envs
+                .par_iter_mut()
+                .zip(pending.par_iter_mut())
+                .zip(actions.par_chunks(3))
+                .zip(sensors.par_chunks_mut(SENSOR_COUNT))
+                .zip(rewards.par_iter_mut())
+                .zip(terminated.par_iter_mut())
+                .zip(truncated.par_iter_mut())
+                .zip(infos.par_iter_mut())
+                .for_each(|(((((((env, pending), a), sens), r), term), trunc), info)| {
+                    let outcome = if *pending {
+                        env.reset(None);
+                        *pending = false;
+                        StepOutcome::default()
+                    } else {
+                        let o = env.step([a[0], a[1], a[2]]);
+                        *pending = o.terminated || o.truncated;
+                        o
+                    };
+                    env.sensors().write(sens);
+                    *r = outcome.reward as f32;
+                    *term = outcome.terminated;
+                    *trunc = outcome.truncated;
+                    *info = *env.info();
+                });
+        });
+        Ok(())
+    }
+
+    /// The expert's action for every car's current state, as rows of (steer, throttle, brake).
+    pub fn expert_actions(&self, out: &mut [f32]) {
+        self.pool.install(|| {
+            self.envs.par_iter().zip(out.par_chunks_mut(3)).for_each(|(env, o)| o.copy_from_slice(&env.expert_action()));
+        });
+    }
+}
