@@ -48,7 +48,11 @@ fi
 
 # --- 3. The Rust extension ----------------------------------------------------------
 log "building dirl._core (maturin, release)"
-VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" develop --release -q 2>&1 \
-    | grep -vE '^(📦|🔗|🐍|⚠️  Warning: Couldn.t find the symbol|🛠|📖|✏️|🔨)' || true
+build_log="$VENV/maturin-build.log"
+if ! VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" develop --release >"$build_log" 2>&1; then
+    tail -n 60 "$build_log" >&2
+    echo "[setup] the maturin build failed (full log: $build_log)" >&2
+    exit 1
+fi
 "$VENV/bin/python" -c "import dirl._core" || { echo "dirl._core failed to import" >&2; exit 1; }
 log "ready: $VENV"

@@ -7,5 +7,7 @@ DIRL_PROFILE=test bash scripts/setup.sh
 VENV="${DIRL_VENV:-$ROOT/.venv}"
 echo "[test] cargo test"
 cargo test --release -q --workspace --exclude dirl-py
+echo "[test] loom model check of the replay ring"
+bash scripts/test-loom.sh -q
 echo "[test] pytest"
 "$VENV/bin/python" -m pytest -q "$@"

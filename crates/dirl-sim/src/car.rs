@@ -53,6 +53,9 @@ pub struct CarSpec {
     /// Drag coefficient and frontal area (m^2).
     pub cx: f64,
     pub frontal_area: f64,
+    /// Drag area of the wings (m^2): sum of area x sin(angle) of car1-trb1's front wing
+    /// (0.25 m^2 at 6 deg) and rear wing (0.7 m^2 at 14 deg).
+    pub wing_drag_area: f64,
     /// Downforce coefficient times area (m^2; ours, summing the body lift and wings of
     /// car1-trb1 into one figure).
     pub downforce_cla: f64,
@@ -110,6 +113,7 @@ impl Default for CarSpec {
             brake_front_share: 0.54,
             cx: 0.35,
             frontal_area: 1.92,
+            wing_drag_area: 0.25 * 0.1045 + 0.7 * 0.2419,
             downforce_cla: 1.0,
             rolling_resistance: 0.015,
             suspension_rest: 0.30,

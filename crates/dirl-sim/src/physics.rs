@@ -253,14 +253,14 @@ impl CarWorld {
         let queries = w.broad_phase.as_query_pipeline_mut(w.narrow_phase.query_dispatcher(), &mut w.bodies, &mut w.colliders, filter);
         self.vehicle.update_vehicle(dt, queries);
 
-        // Aerodynamic drag and downforce, and rolling resistance, as impulses at the centre of
+        // Aerodynamic drag (body and wings) and downforce, and rolling resistance, as impulses at the centre of
         // gravity.
         let body = &mut w.bodies[self.chassis];
         let v = body.linvel();
         let speed = v.length();
         let up = *body.rotation() * Vec3::Z;
         let q = 0.5 * AIR_DENSITY as f32 * speed * speed;
-        let mut force = -v.normalize_or_zero() * (q * (car.cx * car.frontal_area) as f32);
+        let mut force = -v.normalize_or_zero() * (q * (car.cx * car.frontal_area + car.wing_drag_area) as f32);
         force -= up * (q * car.downforce_cla as f32);
         let rolling = (car.rolling_resistance * car.mass * GRAVITY) as f32 * (speed / 0.5).tanh();
         force -= v.normalize_or_zero() * rolling;

@@ -1,0 +1,373 @@
+//! `dirl._core.ReplayRing` (issue 4): a thin binding of `dirl_replay::ReplayRing`.
+//! Only conversion and validation of numpy arrays, and the GIL released (`py.detach`) around
+//! every insert, sample, save and load. The logic and its docs live in `crates/dirl-replay`.
+
+use std::path::PathBuf;
+use std::sync::{Mutex, TryLockError};
+
+use dirl_replay::{self as core, Batch, Lane, ObsDtype, ObsElement, ReplayError, SampleOut};
+use numpy::prelude::*;
+use numpy::{Element, IxDyn, PyArray1, PyArrayDyn, PyUntypedArray};
+use pyo3::exceptions::{PyOSError, PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyTuple};
+
+/// Independent writer lanes (`stream=` of `add_batch`): one per concurrently inserting thread.
+const LANES: usize = 16;
+
+fn to_py(e: ReplayError) -> PyErr {
+    match e {
+        ReplayError::Dtype { .. } => PyTypeError::new_err(e.to_string()),
+        ReplayError::Io(_) => PyOSError::new_err(e.to_string()),
+        _ => PyValueError::new_err(e.to_string()),
+    }
+}
+
+fn shape_str(dims: &[String]) -> String {
+    if dims.len() == 1 { format!("({},)", dims[0]) } else { format!("({})", dims.join(", ")) }
+}
+
+/// What dtype an input array must have.
+#[derive(Clone, Copy)]
+enum Want {
+    /// Exactly this numpy dtype name (observations: no silent conversion).
+    Exact(&'static str),
+    /// Any real number dtype, converted to float32.
+    Float32,
+    /// bool, or integers converted with `!= 0`.
+    Bool,
+}
+
+/// `obj` as a C-contiguous numpy array of the wanted dtype with shape `(n, *row)`
+/// (`n` = None: any leading size), or a ValueError/TypeError naming the problem.
+fn prep<'py>(
+    obj: &Bound<'py, PyAny>,
+    what: &str,
+    want: Want,
+    n: Option<usize>,
+    row: &[usize],
+) -> PyResult<Bound<'py, PyUntypedArray>> {
+    let py = obj.py();
+    let np = py.import("numpy")?;
+    let mut a = np.call_method1("asarray", (obj,))?;
+    let dt = a.getattr("dtype")?;
+    let name: String = dt.getattr("name")?.extract()?;
+    let kind: String = dt.getattr("kind")?.extract()?;
+    match want {
+        Want::Exact(d) if name != d => {
+            return Err(PyTypeError::new_err(format!("{what} has dtype {name}, expected {d}")));
+        }
+        Want::Exact(_) => {}
+        Want::Float32 => match kind.as_str() {
+            "f" | "i" | "u" => a = a.call_method1("astype", ("float32",))?,
+            _ => return Err(PyTypeError::new_err(format!("{what} has dtype {name}, expected float32"))),
+        },
+        Want::Bool => match kind.as_str() {
+            "b" => {}
+            "i" | "u" => a = np.call_method1("not_equal", (&a, 0))?,
+            _ => return Err(PyTypeError::new_err(format!("{what} has dtype {name}, expected bool"))),
+        },
+    }
+    let a = np.call_method1("ascontiguousarray", (&a,))?;
+    let arr = a.cast::<PyUntypedArray>()?.clone();
+    let shape = arr.shape();
+    let ok = shape.len() == row.len() + 1 && n.is_none_or(|n| shape[0] == n) && shape[1..] == *row;
+    if !ok {
+        let got: Vec<String> = shape.iter().map(|d| d.to_string()).collect();
+        let mut exp = vec![n.map_or("N".to_string(), |n| n.to_string())];
+        exp.extend(row.iter().map(|d| d.to_string()));
+        return Err(PyValueError::new_err(format!(
+            "{what} has shape {}, expected {}",
+            shape_str(&got),
+            shape_str(&exp)
+        )));
+    }
+    Ok(arr)
+}
+
+fn slice_err(what: &str) -> impl Fn(numpy::BorrowError) -> PyErr + '_ {
+    move |e| PyValueError::new_err(format!("{what}: {e}"))
+}
+
+/// A fixed-capacity, lock-free replay ring of transitions (see `docs/replay.md`).
+///
+/// `ReplayRing(capacity, obs_shape, obs_dtype, action_dim=3, seed=0)`: `capacity` slots,
+/// each observation stored once (one slot per transition plus one per episode start).
+#[pyclass(frozen, name = "ReplayRing", module = "dirl._core")]
+pub struct PyReplayRing {
+    ring: core::ReplayRing,
+    lanes: Box<[Mutex<Lane>]>,
+}
+
+impl PyReplayRing {
+    fn wrap(ring: core::ReplayRing) -> Self {
+        Self { ring, lanes: (0..LANES).map(|_| Mutex::new(Lane::new())).collect() }
+    }
+
+    fn obs_want(&self) -> Want {
+        Want::Exact(self.ring.dtype().name())
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn add_typed<T: ObsElement + Element>(
+        &self,
+        py: Python<'_>,
+        obs: &Bound<'_, PyUntypedArray>,
+        next_obs: &Bound<'_, PyUntypedArray>,
+        actions: &Bound<'_, PyUntypedArray>,
+        rewards: &Bound<'_, PyUntypedArray>,
+        terminated: &Bound<'_, PyUntypedArray>,
+        truncated: &Bound<'_, PyUntypedArray>,
+        stream: usize,
+    ) -> PyResult<()> {
+        let o = obs.cast::<PyArrayDyn<T>>()?.try_readonly().map_err(slice_err("obs"))?;
+        let no = next_obs.cast::<PyArrayDyn<T>>()?.try_readonly().map_err(slice_err("next_obs"))?;
+        let a = actions.cast::<PyArrayDyn<f32>>()?.try_readonly().map_err(slice_err("actions"))?;
+        let r = rewards.cast::<PyArrayDyn<f32>>()?.try_readonly().map_err(slice_err("rewards"))?;
+        let te = terminated.cast::<PyArrayDyn<bool>>()?.try_readonly().map_err(slice_err("terminated"))?;
+        let tr = truncated.cast::<PyArrayDyn<bool>>()?.try_readonly().map_err(slice_err("truncated"))?;
+        let nc = |e: numpy::AsSliceError| PyValueError::new_err(e.to_string());
+        let batch = Batch {
+            obs: o.as_slice().map_err(nc)?,
+            actions: a.as_slice().map_err(nc)?,
+            rewards: r.as_slice().map_err(nc)?,
+            terminated: te.as_slice().map_err(nc)?,
+            truncated: tr.as_slice().map_err(nc)?,
+            next_obs: no.as_slice().map_err(nc)?,
+        };
+        let (ring, lane) = (&self.ring, &self.lanes[stream]);
+        py.detach(|| match lane.try_lock() {
+            Ok(mut l) => ring.add_batch(&mut l, &batch),
+            Err(TryLockError::Poisoned(p)) => ring.add_batch(&mut p.into_inner(), &batch),
+            // Another thread is on this lane: insert without linking (correct, never waits;
+            // costs one extra frame per env).
+            Err(TryLockError::WouldBlock) => ring.add_batch(&mut Lane::new(), &batch),
+        })
+        .map_err(to_py)?;
+        Ok(())
+    }
+
+    fn sample_typed<'py, T: ObsElement + Element>(
+        &self,
+        py: Python<'py>,
+        batch_size: usize,
+        out: Option<Bound<'py, PyDict>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let b = batch_size;
+        let mut dims = vec![b];
+        dims.extend_from_slice(self.ring.obs_shape());
+        let ad = self.ring.action_dim();
+        let d = match out {
+            Some(d) => d,
+            None => {
+                let d = PyDict::new(py);
+                d.set_item("obs", PyArrayDyn::<T>::zeros(py, IxDyn(&dims), false))?;
+                d.set_item("actions", numpy::PyArray2::<f32>::zeros(py, [b, ad], false))?;
+                d.set_item("rewards", PyArray1::<f32>::zeros(py, b, false))?;
+                d.set_item("next_obs", PyArrayDyn::<T>::zeros(py, IxDyn(&dims), false))?;
+                d.set_item("terminated", PyArray1::<bool>::zeros(py, b, false))?;
+                d.set_item("truncated", PyArray1::<bool>::zeros(py, b, false))?;
+                d.set_item("indices", PyArray1::<i64>::zeros(py, b, false))?;
+                d
+            }
+        };
+        let get = |k: &str| -> PyResult<Bound<'py, PyAny>> {
+            d.get_item(k)?.ok_or_else(|| PyValueError::new_err(format!("out has no key {k:?}")))
+        };
+        let arr = |k: &'static str, want: Want, row: &[usize]| -> PyResult<Bound<'py, PyUntypedArray>> {
+            let a = get(k)?;
+            let u = a.cast::<PyUntypedArray>().map_err(|_| PyTypeError::new_err(format!("out[{k:?}] is not a numpy array")))?;
+            let p = prep(u, k, want, Some(b), row)?;
+            if !p.is(u) {
+                return Err(PyValueError::new_err(format!("out[{k:?}] must be a C-contiguous array of the right dtype")));
+            }
+            Ok(p)
+        };
+        let dtype_name = self.ring.dtype().name();
+        let (o, no) = (arr("obs", Want::Exact(dtype_name), self.ring.obs_shape())?, arr("next_obs", Want::Exact(dtype_name), self.ring.obs_shape())?);
+        let a = arr("actions", Want::Exact("float32"), &[ad])?;
+        let r = arr("rewards", Want::Exact("float32"), &[])?;
+        let te = arr("terminated", Want::Exact("bool"), &[])?;
+        let tr = arr("truncated", Want::Exact("bool"), &[])?;
+        let ix = arr("indices", Want::Exact("int64"), &[])?;
+        {
+            let we = |k: &'static str| move |e: numpy::BorrowError| PyValueError::new_err(format!("out[{k:?}]: {e}"));
+            let mut o = o.cast::<PyArrayDyn<T>>()?.try_readwrite().map_err(we("obs"))?;
+            let mut no = no.cast::<PyArrayDyn<T>>()?.try_readwrite().map_err(we("next_obs"))?;
+            let mut a = a.cast::<PyArrayDyn<f32>>()?.try_readwrite().map_err(we("actions"))?;
+            let mut r = r.cast::<PyArrayDyn<f32>>()?.try_readwrite().map_err(we("rewards"))?;
+            let mut te = te.cast::<PyArrayDyn<bool>>()?.try_readwrite().map_err(we("terminated"))?;
+            let mut tr = tr.cast::<PyArrayDyn<bool>>()?.try_readwrite().map_err(we("truncated"))?;
+            let mut ix = ix.cast::<PyArrayDyn<i64>>()?.try_readwrite().map_err(we("indices"))?;
+            let nc = |e: numpy::AsSliceError| PyValueError::new_err(e.to_string());
+            let mut so = SampleOut {
+                obs: o.as_slice_mut().map_err(nc)?,
+                actions: a.as_slice_mut().map_err(nc)?,
+                rewards: r.as_slice_mut().map_err(nc)?,
+                next_obs: no.as_slice_mut().map_err(nc)?,
+                terminated: te.as_slice_mut().map_err(nc)?,
+                truncated: tr.as_slice_mut().map_err(nc)?,
+                indices: ix.as_slice_mut().map_err(nc)?,
+            };
+            let ring = &self.ring;
+            py.detach(|| ring.sample_into(&mut so)).map_err(to_py)?;
+        }
+        Ok(d)
+    }
+}
+
+#[pymethods]
+impl PyReplayRing {
+    #[new]
+    #[pyo3(signature = (capacity, obs_shape, obs_dtype, action_dim = 3, seed = 0))]
+    fn new(
+        py: Python<'_>,
+        capacity: i64,
+        obs_shape: Vec<i64>,
+        obs_dtype: &Bound<'_, PyAny>,
+        action_dim: i64,
+        seed: u64,
+    ) -> PyResult<Self> {
+        let name: String = py.import("numpy")?.call_method1("dtype", (obs_dtype,))?.getattr("name")?.extract()?;
+        let dtype = ObsDtype::from_name(&name)
+            .ok_or_else(|| PyTypeError::new_err(format!("obs_dtype {name} is not supported, expected uint8 or float32")))?;
+        if capacity < 2 {
+            return Err(PyValueError::new_err(format!("capacity must be at least 2, got {capacity}")));
+        }
+        if action_dim < 1 {
+            return Err(PyValueError::new_err(format!("action_dim must be positive, got {action_dim}")));
+        }
+        if obs_shape.is_empty() || obs_shape.iter().any(|&d| d < 1) {
+            return Err(PyValueError::new_err(format!("obs_shape must be non-empty with positive dimensions, got {obs_shape:?}")));
+        }
+        let shape: Vec<usize> = obs_shape.iter().map(|&d| d as usize).collect();
+        let ring = py
+            .detach(|| core::ReplayRing::new(capacity as usize, &shape, dtype, action_dim as usize, seed))
+            .map_err(to_py)?;
+        Ok(Self::wrap(ring))
+    }
+
+    /// Inserts one step of N envs: obs (N, *obs_shape), actions (N, action_dim),
+    /// rewards (N,), terminated (N,), truncated (N,), next_obs (N, *obs_shape). next_obs of an
+    /// episode's last step must be its true final observation. `stream` picks the writer
+    /// lane (use one per concurrently inserting thread; 0..16).
+    #[pyo3(signature = (obs, actions, rewards, terminated, truncated, next_obs, stream = 0))]
+    #[allow(clippy::too_many_arguments)]
+    fn add_batch(
+        &self,
+        py: Python<'_>,
+        obs: &Bound<'_, PyAny>,
+        actions: &Bound<'_, PyAny>,
+        rewards: &Bound<'_, PyAny>,
+        terminated: &Bound<'_, PyAny>,
+        truncated: &Bound<'_, PyAny>,
+        next_obs: &Bound<'_, PyAny>,
+        stream: usize,
+    ) -> PyResult<()> {
+        if stream >= LANES {
+            return Err(PyValueError::new_err(format!("stream must be in 0..{LANES}, got {stream}")));
+        }
+        let shape = self.ring.obs_shape();
+        let o = prep(obs, "obs", self.obs_want(), None, shape)?;
+        let n = o.shape()[0];
+        let no = prep(next_obs, "next_obs", self.obs_want(), Some(n), shape)?;
+        let a = prep(actions, "actions", Want::Float32, Some(n), &[self.ring.action_dim()])?;
+        let r = prep(rewards, "rewards", Want::Float32, Some(n), &[])?;
+        let te = prep(terminated, "terminated", Want::Bool, Some(n), &[])?;
+        let tr = prep(truncated, "truncated", Want::Bool, Some(n), &[])?;
+        if n > self.ring.capacity() {
+            return Err(PyValueError::new_err(format!(
+                "a batch of {n} transitions is larger than the ring's capacity {}",
+                self.ring.capacity()
+            )));
+        }
+        match self.ring.dtype() {
+            ObsDtype::U8 => self.add_typed::<u8>(py, &o, &no, &a, &r, &te, &tr, stream),
+            ObsDtype::F32 => self.add_typed::<f32>(py, &o, &no, &a, &r, &te, &tr, stream),
+        }
+    }
+
+    /// `batch_size` transitions drawn uniformly with replacement: a dict of numpy arrays
+    /// `obs`, `actions`, `rewards`, `next_obs`, `terminated` (bool), `truncated` (bool),
+    /// `indices` (ring slots). `out`: a dict from an earlier call to refill in place.
+    #[pyo3(signature = (batch_size, out = None))]
+    fn sample<'py>(
+        &self,
+        py: Python<'py>,
+        batch_size: i64,
+        out: Option<Bound<'py, PyDict>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        if batch_size < 1 {
+            return Err(PyValueError::new_err(format!("batch_size must be positive, got {batch_size}")));
+        }
+        if self.ring.is_empty() {
+            return Err(PyValueError::new_err("cannot sample from an empty replay ring (len() == 0)"));
+        }
+        match self.ring.dtype() {
+            ObsDtype::U8 => self.sample_typed::<u8>(py, batch_size as usize, out),
+            ObsDtype::F32 => self.sample_typed::<f32>(py, batch_size as usize, out),
+        }
+    }
+
+    fn __len__(&self) -> usize {
+        self.ring.len()
+    }
+
+    /// Writes the ring to `path` (see the crate docs for the format).
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        py.detach(|| self.ring.save(&path)).map_err(to_py)
+    }
+
+    /// Reads a ring written by `save`.
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        Ok(Self::wrap(py.detach(|| core::ReplayRing::load(&path)).map_err(to_py)?))
+    }
+
+    #[getter]
+    fn capacity(&self) -> usize {
+        self.ring.capacity()
+    }
+    #[getter]
+    fn obs_shape<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+        PyTuple::new(py, self.ring.obs_shape())
+    }
+    #[getter]
+    fn obs_dtype(&self) -> &'static str {
+        self.ring.dtype().name()
+    }
+    #[getter]
+    fn action_dim(&self) -> usize {
+        self.ring.action_dim()
+    }
+    #[getter]
+    fn seed(&self) -> u64 {
+        self.ring.seed()
+    }
+    /// Bytes of slot storage held by the ring.
+    #[getter]
+    fn nbytes(&self) -> usize {
+        self.ring.memory_bytes()
+    }
+    /// Slots ever written (transitions plus extra frames of episode starts).
+    #[getter]
+    fn slots_written(&self) -> u64 {
+        self.ring.slots_written()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "ReplayRing(capacity={}, obs_shape={}, obs_dtype='{}', action_dim={}, len={})",
+            self.ring.capacity(),
+            shape_str(&self.ring.obs_shape().iter().map(|d| d.to_string()).collect::<Vec<_>>()),
+            self.ring.dtype().name(),
+            self.ring.action_dim(),
+            self.ring.len()
+        )
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyReplayRing>()?;
+    Ok(())
+}

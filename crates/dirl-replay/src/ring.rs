@@ -1,0 +1,605 @@
+//! The ring itself: slots, the per-slot sequence protocol, insertion and sampling.
+
+use std::sync::Mutex;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{ReplayError, Result, shape_str};
+use crate::sync::{AtomicU64, Ordering, backoff, fence};
+
+/// Element type of the stored observations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ObsDtype {
+    U8,
+    F32,
+}
+
+impl ObsDtype {
+    /// numpy's name of the dtype.
+    pub fn name(self) -> &'static str {
+        match self {
+            ObsDtype::U8 => "uint8",
+            ObsDtype::F32 => "float32",
+        }
+    }
+    /// Parses numpy's name (`"uint8"`, `"float32"`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "uint8" | "u1" => Some(ObsDtype::U8),
+            "float32" | "f4" => Some(ObsDtype::F32),
+            _ => None,
+        }
+    }
+    /// Bytes per element.
+    pub fn size(self) -> usize {
+        match self {
+            ObsDtype::U8 => 1,
+            ObsDtype::F32 => 4,
+        }
+    }
+    pub(crate) fn code(self) -> u8 {
+        match self {
+            ObsDtype::U8 => 1,
+            ObsDtype::F32 => 2,
+        }
+    }
+    pub(crate) fn from_code(c: u8) -> Option<Self> {
+        match c {
+            1 => Some(ObsDtype::U8),
+            2 => Some(ObsDtype::F32),
+            _ => None,
+        }
+    }
+}
+
+/// Rust element types that observations can have: `u8` (images) and `f32` (features).
+pub trait ObsElement: bytemuck::Pod {
+    const DTYPE: ObsDtype;
+}
+impl ObsElement for u8 {
+    const DTYPE: ObsDtype = ObsDtype::U8;
+}
+impl ObsElement for f32 {
+    const DTYPE: ObsDtype = ObsDtype::F32;
+}
+
+/// One step of `N` environments, each slice with a leading `N` (row-major, C order).
+#[derive(Clone, Copy, Debug)]
+pub struct Batch<'a, T> {
+    /// `N * prod(obs_shape)` observations the actions were taken in.
+    pub obs: &'a [T],
+    /// `N * action_dim` actions.
+    pub actions: &'a [f32],
+    /// `N` rewards.
+    pub rewards: &'a [f32],
+    /// `N` flags: the episode ended in a terminal state (no bootstrapping).
+    pub terminated: &'a [bool],
+    /// `N` flags: the episode was cut (time limit); `next_obs` is its true final observation.
+    pub truncated: &'a [bool],
+    /// `N * prod(obs_shape)` observations after the step (the final one at an episode end).
+    pub next_obs: &'a [T],
+}
+
+/// Preallocated output buffers of [`ReplayRing::sample_into`]; the batch size `B` is
+/// `rewards.len()`, the other slices must have the matching lengths.
+#[derive(Debug)]
+pub struct SampleOut<'a, T> {
+    pub obs: &'a mut [T],
+    pub actions: &'a mut [f32],
+    pub rewards: &'a mut [f32],
+    pub next_obs: &'a mut [T],
+    pub terminated: &'a mut [bool],
+    pub truncated: &'a mut [bool],
+    /// The ring slot (`0..capacity`) of each sampled transition.
+    pub indices: &'a mut [i64],
+}
+
+/// Per-writer memory of where each env's latest observation is stored, so that the next
+/// step of the same env can point at it instead of storing its `obs` a second time.
+///
+/// Keep one per inserting thread (or per env group): it is what lets the ring store each
+/// observation once. A fresh `Lane` (or one whose `N` differs) costs one extra frame per env
+/// on its first batch, never correctness: a link is only made after comparing the bytes.
+#[derive(Clone, Debug, Default)]
+pub struct Lane {
+    prev: Vec<Option<u64>>,
+}
+
+impl Lane {
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// What one [`ReplayRing::add_batch`] wrote.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Inserted {
+    /// Absolute index (insertion ordinal) of the first slot written.
+    pub first_slot: u64,
+    /// Slots written: `N` transitions plus `ghosts`.
+    pub slots: usize,
+    /// Extra frames stored for observations that were not the previous step's `next_obs`
+    /// (episode starts, a new lane).
+    pub ghosts: usize,
+}
+
+// Word 1 of a slot's metadata: reward bits in the low 32 bits, flags above.
+const TERMINATED: u64 = 1 << 32;
+const TRUNCATED: u64 = 1 << 33;
+const IS_TRANSITION: u64 = 1 << 34;
+/// Word 0 of a ghost slot (it holds only a frame).
+const NO_OBS: u64 = u64::MAX;
+
+/// A fixed-capacity, lock-free ring of transitions. See the crate docs for the layout and
+/// the protocol.
+pub struct ReplayRing {
+    obs_shape: Vec<usize>,
+    dtype: ObsDtype,
+    action_dim: usize,
+    capacity: usize,
+    frame_elems: usize,
+    frame_bytes: usize,
+
+    meta_words: usize,
+    stride: usize,
+    /// Per slot: 0 = never written, `2a + 1` = absolute index `a` being written,
+    /// `2a + 2` = holds absolute index `a`.
+    seqs: Box<[AtomicU64]>,
+    /// `capacity * stride` words: per slot `meta_words` of metadata then the frame.
+    data: Box<[AtomicU64]>,
+    /// Next absolute index to hand out (slots are reserved with one `fetch_add` a batch).
+    cursor: AtomicU64,
+    /// Transitions (not ghosts) currently stored.
+    live: AtomicU64,
+    seed: u64,
+    rng: Mutex<ChaCha8Rng>,
+}
+
+impl std::fmt::Debug for ReplayRing {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ReplayRing")
+            .field("capacity", &self.capacity)
+            .field("obs_shape", &self.obs_shape)
+            .field("dtype", &self.dtype)
+            .field("action_dim", &self.action_dim)
+            .field("len", &self.len())
+            .finish()
+    }
+}
+
+fn words_for(bytes: usize) -> usize {
+    bytes.div_ceil(8)
+}
+
+#[inline]
+fn store_bytes(words: &[AtomicU64], bytes: &[u8]) {
+    let mut chunks = bytes.chunks_exact(8);
+    for (w, c) in words.iter().zip(&mut chunks) {
+        let mut b = [0u8; 8];
+        b.copy_from_slice(c);
+        w.store(u64::from_ne_bytes(b), Ordering::Relaxed);
+    }
+    let rem = chunks.remainder();
+    if !rem.is_empty() {
+        let mut b = [0u8; 8];
+        b[..rem.len()].copy_from_slice(rem);
+        if let Some(w) = words.get(bytes.len() / 8) {
+            w.store(u64::from_ne_bytes(b), Ordering::Relaxed);
+        }
+    }
+}
+
+#[inline]
+fn load_bytes(words: &[AtomicU64], out: &mut [u8]) {
+    let n = out.len();
+    let mut chunks = out.chunks_exact_mut(8);
+    for (w, c) in words.iter().zip(&mut chunks) {
+        c.copy_from_slice(&w.load(Ordering::Relaxed).to_ne_bytes());
+    }
+    let rem = chunks.into_remainder();
+    if !rem.is_empty() {
+        if let Some(w) = words.get(n / 8) {
+            let b = w.load(Ordering::Relaxed).to_ne_bytes();
+            let k = rem.len();
+            rem.copy_from_slice(&b[..k]);
+        }
+    }
+}
+
+#[inline]
+fn eq_bytes(words: &[AtomicU64], bytes: &[u8]) -> bool {
+    let mut chunks = bytes.chunks_exact(8);
+    for (w, c) in words.iter().zip(&mut chunks) {
+        if w.load(Ordering::Relaxed).to_ne_bytes() != c {
+            return false;
+        }
+    }
+    let rem = chunks.remainder();
+    if rem.is_empty() {
+        return true;
+    }
+    match words.get(bytes.len() / 8) {
+        Some(w) => &w.load(Ordering::Relaxed).to_ne_bytes()[..rem.len()] == rem,
+        None => false,
+    }
+}
+
+fn check_len(what: &'static str, got: usize, n: usize, row: &[usize], row_len: usize) -> Result<()> {
+    if got == n * row_len {
+        Ok(())
+    } else {
+        Err(ReplayError::Shape {
+            what,
+            got: format!("{got} elements"),
+            expected: format!("{} = {} elements", shape_str(Some(&n.to_string()), row), n * row_len),
+        })
+    }
+}
+
+impl ReplayRing {
+    /// A ring of `capacity` slots for observations of `obs_shape` and `dtype`, actions of
+    /// `action_dim` floats, sampling seeded with `seed`. All memory is allocated (and
+    /// written, so resident) here; nothing is allocated on insert or sample.
+    pub fn new(capacity: usize, obs_shape: &[usize], dtype: ObsDtype, action_dim: usize, seed: u64) -> Result<Self> {
+        if capacity < 2 {
+            return Err(ReplayError::Config(format!("capacity must be at least 2, got {capacity}")));
+        }
+        if obs_shape.is_empty() || obs_shape.contains(&0) {
+            return Err(ReplayError::Config(format!(
+                "obs_shape must be non-empty with positive dimensions, got {}",
+                shape_str(None, obs_shape)
+            )));
+        }
+        if action_dim == 0 {
+            return Err(ReplayError::Config("action_dim must be positive".into()));
+        }
+        let frame_elems: usize = obs_shape
+            .iter()
+            .try_fold(1usize, |a, &d| a.checked_mul(d))
+            .ok_or_else(|| ReplayError::Config("obs_shape is too large".into()))?;
+        let frame_bytes = frame_elems
+            .checked_mul(dtype.size())
+            .ok_or_else(|| ReplayError::Config("obs_shape is too large".into()))?;
+        let frame_words = words_for(frame_bytes);
+        let meta_words = 2 + action_dim.div_ceil(2);
+        let stride = meta_words + frame_words;
+        let total = capacity
+            .checked_mul(stride)
+            .ok_or_else(|| ReplayError::Config("capacity * observation size overflows".into()))?;
+        let data: Box<[AtomicU64]> = (0..total).map(|_| AtomicU64::new(0)).collect();
+        let seqs: Box<[AtomicU64]> = (0..capacity).map(|_| AtomicU64::new(0)).collect();
+        Ok(Self {
+            obs_shape: obs_shape.to_vec(),
+            dtype,
+            action_dim,
+            capacity,
+            frame_elems,
+            frame_bytes,
+
+            meta_words,
+            stride,
+            seqs,
+            data,
+            cursor: AtomicU64::new(0),
+            live: AtomicU64::new(0),
+            seed,
+            rng: Mutex::new(ChaCha8Rng::seed_from_u64(seed)),
+        })
+    }
+
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+    pub fn obs_shape(&self) -> &[usize] {
+        &self.obs_shape
+    }
+    pub fn dtype(&self) -> ObsDtype {
+        self.dtype
+    }
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    /// Elements of one observation (`prod(obs_shape)`).
+    pub fn frame_len(&self) -> usize {
+        self.frame_elems
+    }
+    /// Transitions currently stored. Ghost frames are not counted. At most one per env
+    /// stream of the oldest stored transitions may already have lost its `obs` frame to the
+    /// writer (it is then skipped by `sample`), so `len()` can exceed the sampleable count
+    /// by that much once the ring has wrapped.
+    pub fn len(&self) -> usize {
+        self.live.load(Ordering::Relaxed) as usize
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Slots ever reserved (transitions plus ghost frames), wrapping not subtracted.
+    pub fn slots_written(&self) -> u64 {
+        self.cursor.load(Ordering::Relaxed)
+    }
+    /// Bytes held by the ring's slot storage.
+    pub fn memory_bytes(&self) -> usize {
+        (self.data.len() + self.seqs.len()) * 8
+    }
+
+    #[inline]
+    fn slot(&self, pos: usize) -> &[AtomicU64] {
+        &self.data[pos * self.stride..(pos + 1) * self.stride]
+    }
+
+    /// Waits for the writer of absolute index `a - capacity` (only ever waits when a writer
+    /// has been lapped: never for readers), marks the slot as being written and accounts for
+    /// the transition it evicts. Returns the slot position.
+    fn begin_write(&self, a: u64) -> usize {
+        let c = self.capacity as u64;
+        let pos = (a % c) as usize;
+        let expected = if a < c { 0 } else { 2 * (a - c + 1) };
+        let seq = &self.seqs[pos];
+        while seq.load(Ordering::Acquire) != expected {
+            backoff();
+        }
+        if expected != 0 && self.slot(pos)[1].load(Ordering::Relaxed) & IS_TRANSITION != 0 {
+            self.live.fetch_sub(1, Ordering::Relaxed);
+        }
+        seq.store(2 * a + 1, Ordering::Relaxed);
+        // Orders the odd sequence number before every data store below: a reader that sees
+        // any of the new data (and fences) then sees the sequence number change.
+        fence(Ordering::Release);
+        pos
+    }
+
+    fn end_write(&self, a: u64, pos: usize, transition: bool) {
+        if transition {
+            self.live.fetch_add(1, Ordering::Relaxed);
+        }
+        self.seqs[pos].store(2 * a + 2, Ordering::Release);
+    }
+
+    fn write_slot(&self, a: u64, meta0: u64, meta1: u64, actions: &[f32], frame: &[u8]) {
+        let pos = self.begin_write(a);
+        let s = self.slot(pos);
+        s[0].store(meta0, Ordering::Relaxed);
+        s[1].store(meta1, Ordering::Relaxed);
+        for (k, w) in s[2..self.meta_words].iter().enumerate() {
+            let lo = actions.get(2 * k).map_or(0, |x| x.to_bits()) as u64;
+            let hi = actions.get(2 * k + 1).map_or(0, |x| x.to_bits()) as u64;
+            w.store(lo | (hi << 32), Ordering::Relaxed);
+        }
+        store_bytes(&s[self.meta_words..], frame);
+        self.end_write(a, pos, meta0 != NO_OBS);
+    }
+
+    /// Whether absolute slot `p` still holds exactly `frame` (seqlock read).
+    fn frame_matches(&self, p: u64, frame: &[u8]) -> bool {
+        let pos = (p % self.capacity as u64) as usize;
+        let seq = &self.seqs[pos];
+        let s1 = seq.load(Ordering::Acquire);
+        if s1 != 2 * p + 2 {
+            return false;
+        }
+        let eq = eq_bytes(&self.slot(pos)[self.meta_words..], frame);
+        fence(Ordering::Acquire);
+        eq && seq.load(Ordering::Relaxed) == s1
+    }
+
+    fn check_dtype<T: ObsElement>(&self, what: &'static str) -> Result<()> {
+        if T::DTYPE == self.dtype {
+            Ok(())
+        } else {
+            Err(ReplayError::Dtype { what, got: T::DTYPE.name().into(), expected: self.dtype.name().into() })
+        }
+    }
+
+    /// Inserts one step of `N = batch.rewards.len()` envs. Lock-free: one `fetch_add` reserves
+    /// the slots, then each slot is written under its sequence number. `lane` remembers where
+    /// each env's `next_obs` went so that the env's next `obs` is not stored again.
+    pub fn add_batch<T: ObsElement>(&self, lane: &mut Lane, batch: &Batch<'_, T>) -> Result<Inserted> {
+        self.check_dtype::<T>("obs")?;
+        let n = batch.rewards.len();
+        let fl = self.frame_elems;
+        check_len("obs", batch.obs.len(), n, &self.obs_shape, fl)?;
+        check_len("next_obs", batch.next_obs.len(), n, &self.obs_shape, fl)?;
+        check_len("actions", batch.actions.len(), n, &[self.action_dim], self.action_dim)?;
+        check_len("terminated", batch.terminated.len(), n, &[], 1)?;
+        check_len("truncated", batch.truncated.len(), n, &[], 1)?;
+        if n > self.capacity {
+            return Err(ReplayError::BatchTooLarge { n, slots: n, capacity: self.capacity });
+        }
+        if n == 0 {
+            return Ok(Inserted { first_slot: self.cursor.load(Ordering::Relaxed), slots: 0, ghosts: 0 });
+        }
+        if lane.prev.len() != n {
+            lane.prev = vec![None; n];
+        }
+        let fb = self.frame_bytes;
+        let obs: &[u8] = bytemuck::cast_slice(batch.obs);
+        let next: &[u8] = bytemuck::cast_slice(batch.next_obs);
+        // Link each env's obs to the frame holding its previous next_obs, if it is still
+        // there and is byte for byte the same; otherwise it gets a ghost frame of its own.
+        let mut link: Vec<Option<u64>> = Vec::with_capacity(n);
+        for e in 0..n {
+            let frame = &obs[e * fb..(e + 1) * fb];
+            link.push(lane.prev[e].filter(|&p| self.frame_matches(p, frame)));
+        }
+        let ghosts = link.iter().filter(|l| l.is_none()).count();
+        let slots = n + ghosts;
+        if slots > self.capacity {
+            return Err(ReplayError::BatchTooLarge { n, slots, capacity: self.capacity });
+        }
+        let first = self.cursor.fetch_add(slots as u64, Ordering::Relaxed);
+        let mut a = first;
+        let ad = self.action_dim;
+        for e in 0..n {
+            let obs_ptr = match link[e] {
+                Some(p) => p,
+                None => {
+                    self.write_slot(a, NO_OBS, 0, &[], &obs[e * fb..(e + 1) * fb]);
+                    a += 1;
+                    a - 1
+                }
+            };
+            let (term, trunc) = (batch.terminated[e], batch.truncated[e]);
+            let meta1 = batch.rewards[e].to_bits() as u64
+                | IS_TRANSITION
+                | if term { TERMINATED } else { 0 }
+                | if trunc { TRUNCATED } else { 0 };
+            self.write_slot(a, obs_ptr, meta1, &batch.actions[e * ad..(e + 1) * ad], &next[e * fb..(e + 1) * fb]);
+            // After an episode end the env's next obs is a reset observation: never a link.
+            lane.prev[e] = if term || trunc { None } else { Some(a) };
+            a += 1;
+        }
+        Ok(Inserted { first_slot: first, slots, ghosts })
+    }
+
+    /// Reads the transition in slot `pos` into row `row` of `out`; false (row garbage) if
+    /// the slot holds no complete transition right now.
+    fn try_read<T: ObsElement>(&self, pos: usize, row: usize, out: &mut SampleOut<'_, T>) -> bool {
+        let c = self.capacity as u64;
+        let seq = &self.seqs[pos];
+        let s1 = seq.load(Ordering::Acquire);
+        if s1 == 0 || s1 & 1 == 1 {
+            return false;
+        }
+        let a = s1 / 2 - 1;
+        let s = self.slot(pos);
+        let p = s[0].load(Ordering::Relaxed);
+        let meta1 = s[1].load(Ordering::Relaxed);
+        if meta1 & IS_TRANSITION == 0 || p >= a || a - p >= c {
+            return false;
+        }
+        let ppos = (p % c) as usize;
+        let pseq = &self.seqs[ppos];
+        let sp = pseq.load(Ordering::Acquire);
+        if sp != 2 * p + 2 {
+            return false;
+        }
+        let fb = self.frame_bytes;
+        let ad = self.action_dim;
+        {
+            let obs: &mut [u8] = bytemuck::cast_slice_mut(&mut out.obs[row * self.frame_elems..(row + 1) * self.frame_elems]);
+            load_bytes(&self.slot(ppos)[self.meta_words..], &mut obs[..fb]);
+            let next: &mut [u8] =
+                bytemuck::cast_slice_mut(&mut out.next_obs[row * self.frame_elems..(row + 1) * self.frame_elems]);
+            load_bytes(&s[self.meta_words..], &mut next[..fb]);
+        }
+        let act = &mut out.actions[row * ad..(row + 1) * ad];
+        for (k, w) in s[2..self.meta_words].iter().enumerate() {
+            let v = w.load(Ordering::Relaxed);
+            if let Some(x) = act.get_mut(2 * k) {
+                *x = f32::from_bits(v as u32);
+            }
+            if let Some(x) = act.get_mut(2 * k + 1) {
+                *x = f32::from_bits((v >> 32) as u32);
+            }
+        }
+        // Orders every data load above before the re-reads: if any of them saw a newer
+        // writer's data, the sequence numbers below have changed.
+        fence(Ordering::Acquire);
+        if seq.load(Ordering::Relaxed) != s1 || pseq.load(Ordering::Relaxed) != sp {
+            return false;
+        }
+        out.rewards[row] = f32::from_bits(meta1 as u32);
+        out.terminated[row] = meta1 & TERMINATED != 0;
+        out.truncated[row] = meta1 & TRUNCATED != 0;
+        out.indices[row] = pos as i64;
+        true
+    }
+
+    fn check_out<T: ObsElement>(&self, out: &SampleOut<'_, T>) -> Result<usize> {
+        self.check_dtype::<T>("obs output")?;
+        let b = out.rewards.len();
+        let fl = self.frame_elems;
+        check_len("obs output", out.obs.len(), b, &self.obs_shape, fl)?;
+        check_len("next_obs output", out.next_obs.len(), b, &self.obs_shape, fl)?;
+        check_len("actions output", out.actions.len(), b, &[self.action_dim], self.action_dim)?;
+        check_len("terminated output", out.terminated.len(), b, &[], 1)?;
+        check_len("truncated output", out.truncated.len(), b, &[], 1)?;
+        check_len("indices output", out.indices.len(), b, &[], 1)?;
+        Ok(b)
+    }
+
+    /// Draws `out.rewards.len()` transitions uniformly (with replacement) among the complete
+    /// ones and gathers them into `out`, using the caller's `rng`; never blocks a writer.
+    ///
+    /// Draws are slot positions, uniform over the slots written so far (`min(written,
+    /// capacity)`); a draw landing on a ghost frame, on a slot being overwritten or on a
+    /// transition whose `obs` frame was overwritten is rejected and redrawn, which keeps the
+    /// result uniform over the complete transitions.
+    pub fn sample_with<T: ObsElement, R: Rng + ?Sized>(&self, rng: &mut R, out: &mut SampleOut<'_, T>) -> Result<()> {
+        self.sample_impl(out, |k, hi, idx| {
+            idx.extend((0..k).map(|_| rng.random_range(0..hi)));
+        })
+    }
+
+    /// [`Self::sample_with`] with the ring's own seeded ChaCha8 generator. Deterministic given
+    /// the seed and the sequence of inserts when nothing is inserted concurrently. The
+    /// generator's lock is held only while indices are drawn, never while copying, and
+    /// writers never take it.
+    pub fn sample_into<T: ObsElement>(&self, out: &mut SampleOut<'_, T>) -> Result<()> {
+        self.sample_impl(out, |k, hi, idx| {
+            let mut rng = self.rng.lock().unwrap_or_else(|e| e.into_inner());
+            idx.extend((0..k).map(|_| rng.random_range(0..hi)));
+        })
+    }
+
+    fn sample_impl<T: ObsElement>(
+        &self,
+        out: &mut SampleOut<'_, T>,
+        mut draw: impl FnMut(usize, u64, &mut Vec<u64>),
+    ) -> Result<()> {
+        let b = self.check_out(out)?;
+        if b == 0 {
+            return Ok(());
+        }
+        let mut idx: Vec<u64> = Vec::with_capacity(b);
+        let mut filled = 0;
+        let mut drawn = 0usize;
+        // Give up after this many draws (loom: a few, to keep the model small).
+        let max_draws = if cfg!(loom) { 4 * b } else { b.saturating_mul(64).saturating_add(4096) };
+        while filled < b {
+            if self.is_empty() {
+                return Err(ReplayError::Empty);
+            }
+            if drawn >= max_draws {
+                return Err(ReplayError::Starved(b));
+            }
+            let hi = self.cursor.load(Ordering::Relaxed).min(self.capacity as u64);
+            if hi == 0 {
+                // `len()` can run ahead of a relaxed read of the cursor (found by loom).
+                return Err(ReplayError::Empty);
+            }
+            idx.clear();
+            draw(b - filled, hi, &mut idx);
+            drawn += idx.len();
+            for &pos in &idx {
+                if self.try_read(pos as usize, filled, out) {
+                    filled += 1;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    // ---- used by persistence ----
+
+    pub(crate) fn layout(&self) -> (usize, usize) {
+        (self.stride, self.meta_words)
+    }
+    pub(crate) fn raw_parts(&self) -> (&[AtomicU64], &[AtomicU64], &AtomicU64, &AtomicU64) {
+        (&self.seqs, &self.data, &self.cursor, &self.live)
+    }
+    pub(crate) fn rng_state(&self) -> ([u8; 32], u64, u128) {
+        let rng = self.rng.lock().unwrap_or_else(|e| e.into_inner());
+        (rng.get_seed(), rng.get_stream(), rng.get_word_pos())
+    }
+    pub(crate) fn set_rng_state(&self, seed: [u8; 32], stream: u64, word_pos: u128) {
+        let mut rng = ChaCha8Rng::from_seed(seed);
+        rng.set_stream(stream);
+        rng.set_word_pos(word_pos);
+        *self.rng.lock().unwrap_or_else(|e| e.into_inner()) = rng;
+    }
+}

@@ -1,0 +1,49 @@
+"""Shared fixtures: the real TORCS track files the tests use.
+
+They are looked for in ../shared/tracks (beside the checkout), $DIRL_SHARED_TRACKS, then an
+installed torcs-data. Outside CI a missing file skips with the reason; with CI=true it fails.
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SHARED_TRACKS = {  # name: length in m as TORCS builds it (../shared/tracks/README.md)
+    "g-track-1": 2057.56,
+    "g-track-2": 3185.83,
+    "g-track-3": 2843.09,
+    "street-1": 3823.04,
+}
+
+
+def find_shared_track(name: str) -> Path | None:
+    candidates = []
+    if os.environ.get("DIRL_SHARED_TRACKS"):
+        candidates.append(Path(os.environ["DIRL_SHARED_TRACKS"]) / f"{name}.xml")
+    candidates.append(ROOT.parent / "shared" / "tracks" / f"{name}.xml")
+    for cat in ("road", "oval", "dirt"):
+        candidates.append(Path(f"/usr/share/games/torcs/tracks/{cat}/{name}/{name}.xml"))
+    return next((p for p in candidates if p.is_file()), None)
+
+
+def in_ci() -> bool:
+    return os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+@pytest.fixture
+def shared_track():
+    """Returns a function name -> Path of a real TORCS track (skips or fails when missing)."""
+
+    def get(name: str) -> Path:
+        p = find_shared_track(name)
+        if p is None:
+            msg = f"TORCS track {name}.xml not found in ../shared/tracks, $DIRL_SHARED_TRACKS or torcs-data"
+            if in_ci():
+                pytest.fail(msg + " (CI must not skip)")
+            pytest.skip(msg)
+        return p
+
+    return get
