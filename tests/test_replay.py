@@ -248,3 +248,32 @@ def test_concurrent_inserts_and_samples_are_exact():
     stop.set()
     ts[2].join()
     assert not errors, errors[0]
+
+
+def test_sample_never_changes_arrays_still_referenced():
+    """sample() without out= may reuse the arrays of an earlier result, but only once nothing
+    refers to them: kept results, views of them and weak references never see a change."""
+    import weakref
+
+    ring = ReplayRing(200, IMG, np.uint8, seed=0)
+    st = Streams(4, 0)
+    for _ in range(30):
+        ring.add_batch(**st.step())
+    kept = ring.sample(16)
+    kept_copy = {k: v.copy() for k, v in kept.items()}
+    view = ring.sample(16)["obs"][3:]  # only a view of this result survives
+    view_copy = view.copy()
+    weak = weakref.ref(ring.sample(16)["next_obs"])  # only a weak reference survives
+    weak_copy = weak().copy()
+    for _ in range(20):
+        s = ring.sample(16)
+        st.check(s)
+        del s
+    for k, v in kept.items():
+        np.testing.assert_array_equal(v, kept_copy[k])
+    np.testing.assert_array_equal(view, view_copy)
+    assert weak() is None or np.array_equal(weak(), weak_copy)  # freed, or unchanged
+    # A result of another batch size is fresh and complete.
+    s = ring.sample(5)
+    assert s["obs"].shape == (5, *IMG)
+    st.check(s)

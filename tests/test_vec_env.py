@@ -163,8 +163,13 @@ def test_rewards_by_name_differ_as_documented():
 
 
 def test_gymnasium_single_env_passes_check_env():
-    env = dirl.make("dirl-technical")
-    check_env(env, skip_render_check=True)
+    env = dirl.make("dirl-technical", render_mode="rgb_array")
+    check_env(env)
+    assert env.observation_space["image"].shape == (64, 64, 3)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (64, 64, 3) and frame.dtype == np.uint8
+    check_env(dirl.make("dirl-technical", image=False), skip_render_check=True)
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     obs, r, term, trunc, info = env.step(env.action_space.sample())

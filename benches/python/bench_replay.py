@@ -5,8 +5,9 @@ numpy ring, side by side in one run (the machine is noisy: compare the ratios).
 
 Measures, for 64x64x3 uint8 images and for 128-float features: insertion (add of N=8 envs
 a step), sample(256) (obs, next_obs, actions, rewards, dones), and, for images, the bytes
-gathered per second against a plain numpy copy of the same size (out of cache). Every ring
-is filled with random data before timing. Prints a markdown table (medians of repeats).
+gathered per second against a plain numpy copy of the same size. Every ring is filled with
+random data before timing; the contenders are timed in turns (round-robin over the repeats).
+Prints a markdown table (medians of repeats).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import platform
 import statistics
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -24,18 +26,6 @@ from dirl._core import ReplayRing
 
 N_ENVS = 8
 BATCH = 256
-
-
-def median_time(fn, calls, repeats):
-    """Median seconds per call over `repeats` runs of `calls` calls."""
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        ts.append((time.perf_counter() - t0) / calls)
-    return statistics.median(ts)
 
 
 class NumpyRing:
@@ -95,76 +85,48 @@ def sb3_buffer(capacity, shape, dtype):
                         handle_timeout_termination=False)
 
 
+def interleaved(fns, calls, repeats):
+    """Median seconds per call of each of `fns`, timed in turns (round-robin over the repeats)
+    so that the machine's drifts hit every contender alike."""
+    for f in fns.values():
+        f()
+    ts = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, f in fns.items():
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                f()
+            ts[k].append((time.perf_counter() - t0) / calls)
+    return {k: statistics.median(v) for k, v in ts.items()}
+
+
+def fill_random(arr, rng, dtype):
+    if dtype == np.uint8:
+        arr[...] = rng.integers(0, 256, arr.shape, dtype=np.uint8)
+    else:
+        arr[...] = rng.standard_normal(arr.shape, dtype=np.float32)
+
+
 def bench(kind, shape, dtype, capacity, quick):
     rng = np.random.default_rng(0)
-    rows = {}
-    reps, calls_s, calls_i = (3, 20, 50) if quick else (7, 60, 200)
+    reps, calls_s, calls_i = (5, 20, 50) if quick else (15, 40, 200)
     frame_bytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
     steps = capacity // N_ENVS
 
-    # --- dirl ReplayRing ---
+    # All three buffers, filled with random data, live side by side; they are timed in turns.
     ring = ReplayRing(capacity, shape, dtype, seed=0)
     fill_ours(ring, shape, dtype, steps, rng)
-    b = make_batch(rng, shape, dtype)
-    b["obs"] = b["next_obs"]  # a continuing stream: obs = previous next_obs
-    ins = median_time(lambda: ring.add_batch(**b), calls_i, reps)
-    smp = median_time(lambda: ring.sample(BATCH), calls_s, reps)
-    out = ring.sample(BATCH)
-    smp_out = median_time(lambda: ring.sample(BATCH, out=out), calls_s, reps)
-    rows["dirl ReplayRing"] = (ins, smp, smp_out)
-
-    # Insertion from 2 threads vs 1 (each thread its own stream), same total work.
-    per_thread = calls_i * 2
-
-    def run_threads(k):
-        bs = [make_batch(np.random.default_rng(10 + t), shape, dtype) for t in range(k)]
-        def work(t):
-            for _ in range(per_thread * 2 // k):
-                ring.add_batch(**bs[t], stream=t)
-        ts = [threading.Thread(target=work, args=(t,)) for t in range(k)]
-        t0 = time.perf_counter()
-        for t in ts:
-            t.start()
-        for t in ts:
-            t.join()
-        return (per_thread * 2 * N_ENVS) / (time.perf_counter() - t0)
-    one = statistics.median(run_threads(1) for _ in range(reps))
-    two = statistics.median(run_threads(2) for _ in range(reps))
-    del ring
-
-    # --- SB3 ReplayBuffer ---
     sb3 = sb3_buffer(capacity, shape, dtype)
-    per_env = capacity // N_ENVS
     for arr in (sb3.observations, sb3.next_observations):
-        if dtype == np.uint8:
-            arr[...] = rng.integers(0, 256, arr.shape, dtype=np.uint8)
-        else:
-            arr[...] = rng.standard_normal(arr.shape, dtype=np.float32)
-    sb3.pos, sb3.full = per_env - 1, True
-    sb3.pos = 0
-    infos = [{} for _ in range(N_ENVS)]
-    ins = median_time(lambda: sb3.add(b["obs"], b["next_obs"], b["actions"], b["rewards"], b["terminated"], infos),
-                      calls_i, reps)
-    smp = median_time(lambda: sb3.sample(BATCH), calls_s, reps)
-    rows["SB3 ReplayBuffer"] = (ins, smp, None)
-    del sb3
-
-    # --- numpy ring ---
+        fill_random(arr, rng, dtype)
+    sb3.pos, sb3.full = 0, True
     nr = NumpyRing(capacity, shape, dtype)
     for arr in (nr.obs, nr.next_obs):
-        if dtype == np.uint8:
-            arr[...] = rng.integers(0, 256, arr.shape, dtype=np.uint8)
-        else:
-            arr[...] = rng.standard_normal(arr.shape, dtype=np.float32)
+        fill_random(arr, rng, dtype)
     nr.full = True
-    ins = median_time(lambda: nr.add(b["obs"], b["actions"], b["rewards"], b["terminated"], b["next_obs"]),
-                      calls_i, reps)
-    smp = median_time(lambda: nr.sample(BATCH), calls_s, reps)
-    rows["numpy ring"] = (ins, smp, None)
-    del nr
 
-    # --- plain copy of the same size, out of cache ---
-    nbytes = 2 * BATCH * frame_bytes  # obs + next_obs gathered
+    # A plain copy of the bytes of one batch's obs + next_obs, from a source bigger than L2.
+    nbytes = 2 * BATCH * frame_bytes
     src = rng.integers(0, 256, 256 * 2**20 // nbytes * nbytes, dtype=np.uint8).reshape(-1, nbytes)
     dst = np.empty(nbytes, np.uint8)
     k = [0]
@@ -172,8 +134,67 @@ def bench(kind, shape, dtype, capacity, quick):
     def copy():
         np.copyto(dst, src[k[0] % len(src)])
         k[0] += 1
-    cp = median_time(copy, calls_s * 4, reps)
-    return rows, one, two, cp, nbytes
+
+    # The same copy split in halves on 2 threads (numpy releases the GIL): what the memory
+    # system gives two cores, the ceiling of a 2-thread gather.
+    pool = ThreadPoolExecutor(2)
+    half = nbytes // 2
+
+    def copy2():
+        s = src[k[0] % len(src)]
+        k[0] += 1
+        list(pool.map(lambda h: np.copyto(dst[h * half:(h + 1) * half], s[h * half:(h + 1) * half]), (0, 1)))
+
+    out = ring.sample(BATCH)
+    smp = interleaved({
+        "dirl": lambda: ring.sample(BATCH),
+        "dirl out=": lambda: ring.sample(BATCH, out=out),
+        "sb3": lambda: sb3.sample(BATCH),
+        "numpy": lambda: nr.sample(BATCH),
+        "copy": copy,
+        "copy 2 threads": copy2,
+    }, calls_s, reps)
+    pool.shutdown()
+
+    b = make_batch(rng, shape, dtype)
+    b["obs"] = b["next_obs"]  # a continuing stream: obs = previous next_obs
+    infos = [{} for _ in range(N_ENVS)]
+    ins = interleaved({
+        "dirl": lambda: ring.add_batch(**b),
+        "sb3": lambda: sb3.add(b["obs"], b["next_obs"], b["actions"], b["rewards"], b["terminated"], infos),
+        "numpy": lambda: nr.add(b["obs"], b["actions"], b["rewards"], b["terminated"], b["next_obs"]),
+    }, calls_i, reps)
+    del sb3, nr
+
+    # Insertion from 2 threads vs 1 (each thread its own stream, a continuing episode per
+    # env), same total work, runs alternated.
+    total_calls = calls_i * 4
+
+    def run_threads(k):
+        def work(t):
+            r = np.random.default_rng(10 + t)
+            bt = make_batch(r, shape, dtype)
+            frames = [bt["obs"], bt["next_obs"]]
+            for i in range(total_calls // k):
+                bt["obs"], bt["next_obs"] = frames[i % 2], frames[(i + 1) % 2]
+                ring.add_batch(**bt, stream=t)
+        ts = [threading.Thread(target=work, args=(t,)) for t in range(k)]
+        t0 = time.perf_counter()
+        for t in ts:
+            t.start()
+        for t in ts:
+            t.join()
+        return (total_calls * N_ENVS) / (time.perf_counter() - t0)
+    one, two = [], []
+    for _ in range(reps):
+        one.append(run_threads(1))
+        two.append(run_threads(2))
+    rows = {
+        "dirl ReplayRing": (ins["dirl"], smp["dirl"], smp["dirl out="]),
+        "SB3 ReplayBuffer": (ins["sb3"], smp["sb3"], None),
+        "numpy ring": (ins["numpy"], smp["numpy"], None),
+    }
+    return rows, statistics.median(one), statistics.median(two), smp["copy"], smp["copy 2 threads"], nbytes
 
 
 def main():
@@ -185,7 +206,7 @@ def main():
     print(f"# {platform.processor() or platform.machine()}, {os.cpu_count()} cores, numpy {np.__version__}")
     for kind, shape, dtype, cap in [("image 3x64x64 uint8", (3, 64, 64), np.uint8, a.image_capacity),
                                     ("features 128 float32", (128,), np.float32, a.feature_capacity)]:
-        rows, one, two, cp, nbytes = bench(kind, shape, dtype, cap, a.quick)
+        rows, one, two, cp, cp2, nbytes = bench(kind, shape, dtype, cap, a.quick)
         print(f"\n## {kind}, capacity {cap}, N={N_ENVS} envs an insert, sample({BATCH})\n")
         print("| buffer | insert (transitions/s) | sample(256) (batches/s) | sample(256, out=) (batches/s) |")
         print("|---|---:|---:|---:|")
@@ -198,7 +219,8 @@ def main():
         gb_out = nbytes / rows["dirl ReplayRing"][2] / 2**30
         cgb = nbytes / cp / 2**30
         print(f"gather bandwidth ({nbytes / 1e6:.1f} MB of obs+next_obs a batch): {gb:.2f} GiB/s "
-              f"({gb_out:.2f} GiB/s with out=) vs plain copy {cgb:.2f} GiB/s: {gb / cgb:.0%} ({gb_out / cgb:.0%})")
+              f"({gb_out:.2f} GiB/s with out=) vs plain copy {cgb:.2f} GiB/s: {gb / cgb:.0%} ({gb_out / cgb:.0%}); "
+              f"plain copy on 2 threads {nbytes / cp2 / 2**30:.2f} GiB/s")
 
 
 if __name__ == "__main__":

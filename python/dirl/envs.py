@@ -21,11 +21,15 @@ ACTION_LOW = np.array([-1.0, 0.0, 0.0], dtype=np.float32)
 ACTION_HIGH = np.array([1.0, 1.0, 1.0], dtype=np.float32)
 
 
-def _single_spaces() -> tuple[spaces.Dict, spaces.Box]:
+def _single_spaces(image_size: tuple[int, int] | None, channels_last: bool) -> tuple[spaces.Dict, spaces.Box]:
     k = len(_core.SENSOR_NAMES)
-    obs = spaces.Dict({"sensors": spaces.Box(-np.inf, np.inf, shape=(k,), dtype=np.float32)})
+    d = {"sensors": spaces.Box(-np.inf, np.inf, shape=(k,), dtype=np.float32)}
+    if image_size is not None:
+        h, w = image_size
+        shape = (h, w, 3) if channels_last else (3, h, w)
+        d["image"] = spaces.Box(0, 255, shape=shape, dtype=np.uint8)
     act = spaces.Box(ACTION_LOW, ACTION_HIGH, dtype=np.float32)
-    return obs, act
+    return spaces.Dict(d), act
 
 
 def _with_masks(info: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -44,7 +48,7 @@ class DirlVectorEnv(VectorEnv):
     def __init__(self, track: str | _core.Track = _core.DEFAULT_TRACK, num_envs: int = 1, **kwargs: Any):
         self.core = _core.VecEnv(track, num_envs=num_envs, **kwargs)
         self.num_envs = self.core.num_envs
-        self.single_observation_space, self.single_action_space = _single_spaces()
+        self.single_observation_space, self.single_action_space = _single_spaces(self.core.image_size, False)
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
         self.sensor_names = list(self.core.sensor_names)
@@ -64,19 +68,35 @@ class DirlVectorEnv(VectorEnv):
 
 
 class DirlEnv(gym.Env):
-    """One car (see `dirl._core.VecEnv` for the keyword arguments)."""
+    """One car (see `dirl._core.VecEnv` for the keyword arguments). With images (the
+    default), `obs["image"]` is uint8 (H, W, 3), as gymnasium and SB3 expect, and
+    `render()` (render_mode "rgb_array") returns the same frame."""
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
-    def __init__(self, track: str | _core.Track = _core.DEFAULT_TRACK, **kwargs: Any):
+    def __init__(self, track: str | _core.Track = _core.DEFAULT_TRACK, render_mode: str | None = None, **kwargs: Any):
         kwargs.pop("num_envs", None)
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.core = _core.VecEnv(track, num_envs=1, **kwargs)
-        self.observation_space, self.action_space = _single_spaces()
+        if render_mode == "rgb_array" and self.core.image_size is None:
+            raise ValueError("render_mode 'rgb_array' needs images (image=True)")
+        self.render_mode = render_mode
+        self.observation_space, self.action_space = _single_spaces(self.core.image_size, True)
         self.sensor_names = list(self.core.sensor_names)
+        self._frame: np.ndarray | None = None
 
-    @staticmethod
-    def _one(obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        return {k: v[0] for k, v in obs.items()}
+    def _one(self, obs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        out = {k: v[0] for k, v in obs.items()}
+        if "image" in out:
+            out["image"] = np.ascontiguousarray(out["image"].transpose(1, 2, 0))
+            self._frame = out["image"]
+        return out
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        return None if self._frame is None else self._frame.copy()
 
     @staticmethod
     def _one_info(info: dict[str, np.ndarray]) -> dict[str, Any]:

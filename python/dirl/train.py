@@ -1,6 +1,415 @@
-"""The main job. Until the learning stages land (issues 5-7), it runs the demo: the expert
-drives a lap of the default track and prints lap time, average and top speed."""
-from dirl.demo import main
+"""`python -m dirl.train`: the DIRL pipeline (or one of its baselines) as one command.
+
+With no arguments: on the built-in default track, collect expert demonstrations, train the IL
+network with DAgger, split it, fine-tune with DDPG (DIRL), evaluate, and write a report — in
+`runs/<track>__<algo>__<seed>__<timestamp>/`:
+
+    config.json          the resolved configuration
+    il/                  dataset.npz (images, expert actions, metadata), il.pt, dagger.csv
+    rl/                  episodes.csv, updates.csv, latest.pt, best.pt, replay.bin
+    tb/                  TensorBoard scalars
+    eval.json, summary.json, report.md, *.png
+
+`--resume RUN_DIR` continues a run from its last checkpoint (after a crash or Ctrl-C, which
+writes a checkpoint and exits cleanly).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import signal
+import sys
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ALGOS = ("il", "dagger", "ddpg", "ddpg-features", "amddpg", "dirl")
+
+
+@dataclass
+class TrainConfig:
+    algo: str = field(default="dirl", metadata={"help": "il (behavioural cloning), dagger, ddpg (from pixels), ddpg-features, amddpg, dirl"})
+    track: str = field(default="dirl-speedway", metadata={"help": "built-in track name, installed TORCS track name, or a track XML path"})
+    reward: str = field(default="eq7", metadata={"help": "eq6, eq6-limit50 or eq7"})
+    seed: int = field(default=0, metadata={"help": "seed of everything (envs, networks, sampling)"})
+    il_labels: int = field(default=3000, metadata={"help": "expert labels per IL round"})
+    dagger_rounds: int = field(default=3, metadata={"help": "DAgger rounds after the demonstrations"})
+    il_epochs: int = field(default=8, metadata={"help": "training epochs over the aggregate after each IL round"})
+    episodes: int = field(default=0, metadata={"help": "stop RL after this many training episodes (0: use --steps)"})
+    steps: int = field(default=40_000, metadata={"help": "RL environment steps (summed over cars)"})
+    num_envs: int = field(default=4, metadata={"help": "cars collecting RL experience in parallel"})
+    device: str = field(default="auto", metadata={"help": "auto (CUDA if present), cpu, cuda, cuda:1, ..."})
+    config: str = field(default="", metadata={"help": "YAML or TOML file with any of these options"})
+    out: str = field(default="runs", metadata={"help": "folder for run folders"})
+    resume: str = field(default="", metadata={"help": "a run folder to continue from its last checkpoint"})
+    il_checkpoint: str = field(default="", metadata={"help": "reuse a trained IL stage (il.pt)"})
+    eval_tracks: str = field(default="", metadata={"help": "comma-separated tracks to test on besides the training track"})
+    eval_steps: int = field(default=6000, metadata={"help": "longest test episode (steps of 20 ms)"})
+    critic_warmup: int = field(default=0, metadata={"help": "critic-only updates before the actor learns (DIRL)"})
+    encoder_lr: float = field(default=0.0, metadata={"help": "fine-tune the IL encoder at this rate (0: frozen)"})
+    threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
+    checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
+    quick: bool = field(default=False, metadata={"help": "the same code on tiny budgets (smoke tests)"})
+    progress: bool = field(default=True, metadata={"help": "show a progress bar"})
+    eval_il: bool = field(default=True, metadata={"help": "also test the IL policy (for IL-vs-RL comparisons)"})
+
+
+QUICK = {"il_labels": 256, "dagger_rounds": 1, "il_epochs": 2, "steps": 600, "eval_steps": 300}
+
+
+def parse_args(argv: list[str] | None = None) -> TrainConfig:
+    p = argparse.ArgumentParser(prog="python -m dirl.train", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    for f in dataclasses.fields(TrainConfig):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type in ("bool", bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=None, help=f.metadata["help"])
+        else:
+            typ = {"int": int, "float": float}.get(str(f.type), str)
+            p.add_argument(flag, type=typ, default=None, help=f"{f.metadata['help']} (default: {f.default})")
+    ns = vars(p.parse_args(argv))
+    cfg = TrainConfig()
+    if ns.get("config"):
+        cfg = apply(cfg, load_config_file(ns["config"]))
+    given = {k: v for k, v in ns.items() if v is not None}
+    if given.get("resume"):
+        cfg = apply(cfg, json.loads((Path(given["resume"]) / "config.json").read_text()))
+    cfg = apply(cfg, given)
+    if cfg.quick and not given.get("resume"):  # a resumed run's config.json is already resolved
+        cfg = apply(cfg, {k: v for k, v in QUICK.items() if k not in given})
+    validate(cfg)
+    return cfg
+
+
+def load_config_file(path: str) -> dict:
+    text = Path(path).read_text()
+    if path.endswith((".yaml", ".yml")):
+        import yaml
+
+        d = yaml.safe_load(text) or {}
+    elif path.endswith(".toml"):
+        d = tomllib.loads(text)
+    else:
+        raise SystemExit(f"--config {path}: expected a .yaml, .yml or .toml file")
+    if not isinstance(d, dict):
+        raise SystemExit(f"--config {path}: expected a mapping of options")
+    return {k.replace("-", "_"): v for k, v in d.items()}
+
+
+def apply(cfg: TrainConfig, d: dict) -> TrainConfig:
+    names = {f.name for f in dataclasses.fields(TrainConfig)}
+    unknown = sorted(set(d) - names)
+    if unknown:
+        raise SystemExit(f"unknown option(s): {', '.join(unknown)}")
+    return dataclasses.replace(cfg, **d)
+
+
+def validate(cfg: TrainConfig) -> None:
+    import dirl
+
+    if cfg.algo not in ALGOS:
+        raise SystemExit(f"--algo must be one of {', '.join(ALGOS)}, got {cfg.algo!r}")
+    if cfg.reward not in dirl.REWARDS:
+        raise SystemExit(f"--reward must be one of {', '.join(dirl.REWARDS)}, got {cfg.reward!r}")
+    for name in ("il_labels", "num_envs", "eval_steps"):
+        if getattr(cfg, name) < 1:
+            raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")
+    if cfg.steps < 1 and cfg.episodes < 1:
+        raise SystemExit("--steps or --episodes must be at least 1")
+
+
+class Bar:
+    """A progress bar (tqdm) with stage, steps, ETA, recent return and steps/s."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled and sys.stderr.isatty() or os.environ.get("DIRL_PROGRESS") == "1"
+        self.bar = None
+        self.stage = None
+
+    def __call__(self, stage: str, s: dict) -> None:
+        if stage in ("round", "round_done"):
+            if stage == "round_done":
+                self.log(f"[il] round {s['round']}: {s['labels']} labels, loss {s['loss']:.4f}, "
+                         f"drove {s['eval_distance_m']:.0f} m ({s['eval_failure']}), laps {s['eval_laps']}, "
+                         f"mean |trackPos| {s['eval_mean_abs_trackpos']:.2f}")
+            return
+        if not self.enabled:
+            return
+        from tqdm import tqdm
+
+        total = s.get("of")
+        if self.stage != stage or self.bar is None:
+            self.close()
+            self.bar = tqdm(total=total, desc=stage, leave=False, dynamic_ncols=True)
+            self.stage = stage
+        if total is not None:
+            self.bar.total = total
+        done = s.get("env_steps", s.get("labels", s.get("epoch", s.get("steps", 0))))
+        self.bar.n = done
+        post = {}
+        if "recent_return" in s and s["recent_return"] == s["recent_return"]:
+            post["return"] = f"{s['recent_return']:.0f}"
+        if "sps" in s:
+            post["steps/s"] = f"{s['sps']:.0f}"
+        if "loss" in s:
+            post["loss"] = f"{s['loss']:.4f}"
+        if "episodes" in s:
+            post["episodes"] = s["episodes"]
+        self.bar.set_postfix(post, refresh=False)
+        self.bar.refresh()
+
+    def log(self, msg: str) -> None:
+        if self.bar is not None:
+            self.bar.write(msg)
+        else:
+            print(msg, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def run_dir_for(cfg: TrainConfig) -> Path:
+    if cfg.resume:
+        return Path(cfg.resume)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    track = Path(cfg.track).stem if cfg.track.endswith(".xml") else cfg.track
+    d = Path(cfg.out) / f"{track}__{cfg.algo}__{cfg.seed}__{stamp}"
+    k = 1
+    while d.exists():
+        d = Path(f"{d}-{k}")
+        k += 1
+    return d
+
+
+def il_stage(cfg: TrainConfig, run: Path, bar: Bar):
+    from dirl.il import ILConfig, load_il_checkpoint, run_dagger
+    from dirl.report import write_csv
+
+    if cfg.il_checkpoint:
+        net, ck = load_il_checkpoint(cfg.il_checkpoint)
+        bar.log(f"[il] reusing {cfg.il_checkpoint}")
+        return net, ck.get("rounds", [])
+    if (run / "il" / "il.pt").is_file():
+        net, ck = load_il_checkpoint(run / "il" / "il.pt")
+        bar.log(f"[il] resuming with {run / 'il' / 'il.pt'}")
+        return net, ck.get("rounds", [])
+    rounds = 0 if cfg.algo == "il" else cfg.dagger_rounds
+    il_cfg = ILConfig(track=cfg.track, seed=cfg.seed, labels=cfg.il_labels, dagger_rounds=rounds,
+                      epochs=cfg.il_epochs, device=cfg.device, eval_steps=cfg.eval_steps, reward=cfg.reward)
+    res = run_dagger(il_cfg, run / "il", progress=bar)
+    write_csv(run / "il" / "dagger.csv", res["rounds"])
+    return res["net"], res["rounds"]
+
+
+def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
+    import dirl
+    from dirl.ddpg import DDPGConfig, train_ddpg
+    from dirl.report import write_csv
+    from dirl.storage import load_checkpoint, save_checkpoint
+
+    algo = "ddpg" if cfg.algo == "ddpg" else cfg.algo
+    dcfg = DDPGConfig(algo=algo, track=cfg.track, reward=cfg.reward, seed=cfg.seed, device=cfg.device,
+                      num_envs=cfg.num_envs, total_steps=cfg.steps if cfg.steps > 0 else 10**12,
+                      episodes=cfg.episodes, critic_warmup_steps=cfg.critic_warmup, encoder_lr=cfg.encoder_lr,
+                      threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps))
+    if cfg.quick:
+        dcfg = dataclasses.replace(dcfg, warmup_steps=100, buffer_size=5000, max_episode_steps=300)
+    rl = run / "rl"
+    rl.mkdir(parents=True, exist_ok=True)
+    resume = None
+    if (rl / "latest.pt").is_file() and (rl / "replay.bin").is_file():
+        ck = load_checkpoint(rl / "latest.pt")
+        resume = {"learner": ck["learner"], "env_steps": ck["env_steps"], "episodes": ck["episodes"],
+                  "ring": dirl.ReplayRing.load(str(rl / "replay.bin"))}
+        bar.log(f"[rl] resuming at {ck['env_steps']} env steps, {len(ck['episodes'])} episodes")
+    tb = None
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+
+        tb = SummaryWriter(str(run / "tb"))
+    except Exception as e:  # tensorboard missing: CSV logs only
+        bar.log(f"[rl] no TensorBoard logs ({e})")
+    state = {"last_ck": time.time(), "best": -np.inf, "stop": False, "col": None}
+    holder: dict = {}
+
+    def checkpoint(final: bool = False):
+        learner, col = holder.get("learner"), holder.get("collector")
+        if learner is None:
+            return
+        with col.step_lock:
+            tmp = rl / ".replay.bin.tmp"
+            col.ring.save(str(tmp))
+            os.replace(tmp, rl / "replay.bin")
+            state_d = {"learner": learner.state_dict_all(), "env_steps": col.steps,
+                       "episodes": list(col.episodes), "format": "dirl-rl-checkpoint-1", "algo": algo}
+            save_checkpoint(rl / "latest.pt", state_d)
+            recent = [e["return"] for e in col.episodes[-10:]]
+            if recent and np.mean(recent) > state["best"]:
+                state["best"] = float(np.mean(recent))
+                save_checkpoint(rl / "best.pt", state_d)
+        state["last_ck"] = time.time()
+
+    def on_update(n, row):
+        if tb is not None:
+            for k, v in row.items():
+                if k not in ("update",):
+                    tb.add_scalar(f"update/{k}", v, row["env_steps"])
+        if time.time() - state["last_ck"] > cfg.checkpoint_every_s:
+            checkpoint()
+
+    def on_start(learner, collector):
+        holder["learner"], holder["collector"] = learner, collector
+
+    interrupted = {"flag": False}
+
+    def stop_requested():
+        return interrupted["flag"]
+
+    old = signal.getsignal(signal.SIGINT)
+
+    def on_sigint(signum, frame):
+        interrupted["flag"] = True
+
+    signal.signal(signal.SIGINT, on_sigint)
+    try:
+        res = train_ddpg(dcfg, il_net, progress=bar, on_update=on_update, should_stop=stop_requested,
+                         resume=resume, on_start=on_start)
+    finally:
+        signal.signal(signal.SIGINT, old)
+    checkpoint(final=True)
+    bar.close()
+    write_csv(rl / "episodes.csv", res["episodes"])
+    write_csv(rl / "updates.csv", res["updates"])
+    if tb is not None:
+        for e in res["episodes"]:
+            tb.add_scalar("episode/return", e["return"], e["episode"])
+            tb.add_scalar("episode/mean_speed_kmh", e["mean_speed_kmh"], e["episode"])
+        tb.close()
+    return res, interrupted["flag"]
+
+
+def evaluate_stage(cfg: TrainConfig, run: Path, policies: dict, bar: Bar) -> dict:
+    from dirl.il import evaluate_policy
+
+    tracks = [cfg.track] + [t for t in cfg.eval_tracks.split(",") if t.strip()]
+    results = {}
+    for t in tracks:
+        for name, pol in policies.items():
+            bar.log(f"[eval] {name} on {t}")
+            ev = evaluate_policy(pol, t, cfg.reward, cfg.eval_steps, cfg.seed, laps=1)
+            results[(t, name)] = ev
+    return results
+
+
+def write_report(cfg: TrainConfig, run: Path, il_rounds, rl_res, evals, wall: dict) -> dict:
+    import dirl
+    from dirl.report import (plot_learning_curves, plot_return_300, plot_speed_map, plot_trajectories,
+                             save_json, table)
+
+    rows = []
+    for (t, name), ev in evals.items():
+        rows.append({"track": t, "policy": name, "training episodes": len(rl_res["episodes"]) if (rl_res and name != "il") else 0,
+                     "test steps": ev["steps"], "total reward": ev["return"], "return (300 steps)": ev["return_300"],
+                     "distance (m)": ev["distance_m"], "lap time (s)": ev["lap_time_s"],
+                     "avg speed (km/h)": ev["avg_speed_kmh"], "mean abs(trackPos)": ev["mean_abs_trackpos"],
+                     "track completed": "yes" if ev["laps"] >= 1 else f"no ({ev['failure']})"})
+    plots = []
+    if rl_res:
+        plots.append(plot_learning_curves({cfg.algo: rl_res["episodes"]}, run / "learning_curve.png",
+                                          f"{cfg.algo} on {cfg.track}, reward {cfg.reward}"))
+    r300: dict = {}
+    for (t, name), ev in evals.items():
+        r300.setdefault(t, {})[name] = ev["return_300"]
+    plots.append(plot_return_300(r300, run / "return_300.png"))
+    track = dirl.load_track(cfg.track)
+    trajs = {name: ev["trajectory"] for (t, name), ev in evals.items() if t == cfg.track}
+    plots.append(plot_trajectories(track, trajs, run / "trajectories.png"))
+    main = trajs.get(cfg.algo) if cfg.algo in trajs else next(iter(trajs.values()))
+    plots.append(plot_speed_map(track, main, run / "speed_map.png"))
+    summary = {"config": dataclasses.asdict(cfg), "evaluation": rows, "timing_s": wall,
+               "il_rounds": il_rounds,
+               "rl": None if not rl_res else {"env_steps": rl_res["env_steps"], "episodes": len(rl_res["episodes"]),
+                                               "env_steps_per_s": rl_res["env_steps_per_s"], "wall_s": rl_res["wall_s"]}}
+    save_json(run / "summary.json", summary)
+    np.savez(run / "trajectories.npz", **{name: ev["trajectory"] for (t, name), ev in evals.items() if t == cfg.track})
+    save_json(run / "eval.json", {f"{t}|{n}": {k: v for k, v in ev.items() if k != "trajectory"} for (t, n), ev in evals.items()})
+    cols = ["track", "policy", "training episodes", "test steps", "total reward", "return (300 steps)",
+            "distance (m)", "lap time (s)", "avg speed (km/h)", "mean abs(trackPos)", "track completed"]
+    md = [f"# {cfg.algo} on {cfg.track} (reward {cfg.reward}, seed {cfg.seed})", "",
+          "## Test episodes (the paper's Table 7)", "", table(rows, cols), ""]
+    if il_rounds:
+        md += ["## IL rounds (DAgger)", "", table(il_rounds, ["round", "beta", "labels", "loss", "eval_distance_m",
+                                                               "eval_laps", "eval_mean_abs_trackpos", "eval_failure"]), ""]
+    if rl_res:
+        md += [f"RL: {rl_res['env_steps']} env steps, {len(rl_res['episodes'])} episodes, "
+               f"{rl_res['env_steps_per_s']:.0f} env steps/s including learning.", ""]
+    md += ["## Timing", "", table([{"stage": k, "seconds": v} for k, v in wall.items()], ["stage", "seconds"]), ""]
+    md += ["## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots]
+    (run / "report.md").write_text("\n".join(md) + "\n")
+    return summary
+
+
+def run(cfg: TrainConfig) -> dict:
+    import torch
+
+    torch.set_num_threads(max(1, os.cpu_count() or 1))
+    bar = Bar(cfg.progress)
+    run_dir = run_dir_for(cfg)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    (run_dir / "config.json").write_text(json.dumps(dataclasses.asdict(dataclasses.replace(cfg, resume="")), indent=2))
+    bar.log(f"[dirl] run folder {run_dir}")
+    wall = {}
+    t0 = time.perf_counter()
+    il_net, il_rounds = None, []
+    if cfg.algo != "ddpg":
+        il_net, il_rounds = il_stage(cfg, run_dir, bar)
+    wall["il"] = time.perf_counter() - t0
+    rl_res = None
+    policies = {}
+    from dirl.il import net_policy
+    from dirl.nets import pick_device
+
+    device = pick_device(cfg.device)
+    if il_net is not None and (cfg.eval_il or cfg.algo in ("il", "dagger")):
+        policies["il"] = net_policy(il_net.to(device), device)
+    if cfg.algo in ("ddpg", "ddpg-features", "amddpg", "dirl"):
+        t1 = time.perf_counter()
+        rl_res, interrupted = rl_stage(cfg, run_dir, il_net, bar)
+        wall["rl"] = time.perf_counter() - t1
+        if interrupted:
+            bar.log(f"[dirl] interrupted: checkpoint written; continue with --resume {run_dir}")
+            raise SystemExit(130)
+        policies[cfg.algo] = rl_res["learner"].policy()
+    t2 = time.perf_counter()
+    evals = evaluate_stage(cfg, run_dir, policies, bar)
+    wall["evaluation"] = time.perf_counter() - t2
+    wall["total"] = time.perf_counter() - t0
+    summary = write_report(cfg, run_dir, il_rounds, rl_res, evals, wall)
+    bar.log(f"[dirl] report: {run_dir / 'report.md'}")
+    for r in summary["evaluation"]:
+        bar.log(f"  {r['policy']:>14} on {r['track']}: return {r['total reward']:.0f} "
+                f"(300 steps: {r['return (300 steps)']:.0f}), {r['distance (m)']:.0f} m, "
+                f"{r['avg speed (km/h)']:.0f} km/h, completed: {r['track completed']}")
+    bar.log(f"  total time {wall['total']:.0f} s")
+    summary["run_dir"] = str(run_dir)
+    return summary
+
+
+def main(argv: list[str] | None = None) -> None:
+    cfg = parse_args(argv)
+    try:
+        run(cfg)
+    except KeyboardInterrupt:  # outside the RL stage, which checkpoints on Ctrl-C itself
+        print("[dirl] interrupted", file=sys.stderr)
+        raise SystemExit(130) from None
+
 
 if __name__ == "__main__":
     main()

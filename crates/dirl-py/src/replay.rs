@@ -1,19 +1,28 @@
 //! `dirl._core.ReplayRing` (issue 4): a thin binding of `dirl_replay::ReplayRing`.
 //! Only conversion and validation of numpy arrays, and the GIL released (`py.detach`) around
 //! every insert, sample, save and load. The logic and its docs live in `crates/dirl-replay`.
+//!
+//! Speed notes: arrays that already have the right dtype, shape and layout (the common case)
+//! are checked without calling into Python, so that the GIL is held for as little as possible
+//! and two inserting threads overlap. `sample()` without `out=` reuses the arrays of its
+//! previous result when nothing refers to them any more (fresh multi-megabyte arrays cost a
+//! page fault for every 4 KiB on first touch, more than the gather itself).
 
 use std::path::PathBuf;
 use std::sync::{Mutex, TryLockError};
 
 use dirl_replay::{self as core, Batch, Lane, ObsDtype, ObsElement, ReplayError, SampleOut};
 use numpy::prelude::*;
-use numpy::{Element, IxDyn, PyArray1, PyArrayDyn, PyUntypedArray};
+use numpy::{Element, IxDyn, PyArray1, PyArrayDyn, PyReadwriteArrayDyn, PyUntypedArray};
 use pyo3::exceptions::{PyOSError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
 /// Independent writer lanes (`stream=` of `add_batch`): one per concurrently inserting thread.
 const LANES: usize = 16;
+
+/// Inserts of fewer observation bytes (obs + next_obs) than this keep the GIL (see `add_typed`).
+const DETACH_MIN_BYTES: usize = 64 << 10;
 
 fn to_py(e: ReplayError) -> PyErr {
     match e {
@@ -85,6 +94,35 @@ fn prep<'py>(
     Ok(arr)
 }
 
+/// `obj` if it already is a C-contiguous array of `T` with shape `(n, *row)` (`n` = None:
+/// any leading size): the common case, checked without calling into Python.
+fn exact<'py, T: Element>(obj: &Bound<'py, PyAny>, n: Option<usize>, row: &[usize]) -> Option<Bound<'py, PyUntypedArray>> {
+    let a = obj.cast::<PyArrayDyn<T>>().ok()?;
+    let shape = a.shape();
+    let ok = a.is_c_contiguous() && shape.len() == row.len() + 1 && n.is_none_or(|n| shape[0] == n) && shape[1..] == *row;
+    ok.then(|| a.as_untyped().clone())
+}
+
+/// An input array: `exact` if it is one, else converted (or rejected) by `prep`.
+fn input<'py, T: Element>(
+    obj: &Bound<'py, PyAny>,
+    what: &str,
+    want: Want,
+    n: Option<usize>,
+    row: &[usize],
+) -> PyResult<Bound<'py, PyUntypedArray>> {
+    match exact::<T>(obj, n, row) {
+        Some(a) => Ok(a),
+        None => prep(obj, what, want, n, row),
+    }
+}
+
+/// Keys of the dict `sample` returns, in the order of `Spare`.
+const KEYS: [&str; 7] = ["obs", "actions", "rewards", "next_obs", "terminated", "truncated", "indices"];
+
+/// The arrays of the latest `sample()` result made without `out=`, to be reused.
+type Spare = [Py<PyAny>; 7];
+
 fn slice_err(what: &str) -> impl Fn(numpy::BorrowError) -> PyErr + '_ {
     move |e| PyValueError::new_err(format!("{what}: {e}"))
 }
@@ -97,11 +135,13 @@ fn slice_err(what: &str) -> impl Fn(numpy::BorrowError) -> PyErr + '_ {
 pub struct PyReplayRing {
     ring: core::ReplayRing,
     lanes: Box<[Mutex<Lane>]>,
+    /// See `sample_typed`.
+    spare: Mutex<Option<Spare>>,
 }
 
 impl PyReplayRing {
     fn wrap(ring: core::ReplayRing) -> Self {
-        Self { ring, lanes: (0..LANES).map(|_| Mutex::new(Lane::new())).collect() }
+        Self { ring, lanes: (0..LANES).map(|_| Mutex::new(Lane::new())).collect(), spare: Mutex::new(None) }
     }
 
     fn obs_want(&self) -> Want {
@@ -112,14 +152,28 @@ impl PyReplayRing {
     fn add_typed<T: ObsElement + Element>(
         &self,
         py: Python<'_>,
-        obs: &Bound<'_, PyUntypedArray>,
-        next_obs: &Bound<'_, PyUntypedArray>,
-        actions: &Bound<'_, PyUntypedArray>,
-        rewards: &Bound<'_, PyUntypedArray>,
-        terminated: &Bound<'_, PyUntypedArray>,
-        truncated: &Bound<'_, PyUntypedArray>,
+        obs: &Bound<'_, PyAny>,
+        actions: &Bound<'_, PyAny>,
+        rewards: &Bound<'_, PyAny>,
+        terminated: &Bound<'_, PyAny>,
+        truncated: &Bound<'_, PyAny>,
+        next_obs: &Bound<'_, PyAny>,
         stream: usize,
     ) -> PyResult<()> {
+        let shape = self.ring.obs_shape();
+        let obs = input::<T>(obs, "obs", self.obs_want(), None, shape)?;
+        let n = obs.shape()[0];
+        let next_obs = input::<T>(next_obs, "next_obs", self.obs_want(), Some(n), shape)?;
+        let actions = input::<f32>(actions, "actions", Want::Float32, Some(n), &[self.ring.action_dim()])?;
+        let rewards = input::<f32>(rewards, "rewards", Want::Float32, Some(n), &[])?;
+        let terminated = input::<bool>(terminated, "terminated", Want::Bool, Some(n), &[])?;
+        let truncated = input::<bool>(truncated, "truncated", Want::Bool, Some(n), &[])?;
+        if n > self.ring.capacity() {
+            return Err(PyValueError::new_err(format!(
+                "a batch of {n} transitions is larger than the ring's capacity {}",
+                self.ring.capacity()
+            )));
+        }
         let o = obs.cast::<PyArrayDyn<T>>()?.try_readonly().map_err(slice_err("obs"))?;
         let no = next_obs.cast::<PyArrayDyn<T>>()?.try_readonly().map_err(slice_err("next_obs"))?;
         let a = actions.cast::<PyArrayDyn<f32>>()?.try_readonly().map_err(slice_err("actions"))?;
@@ -136,17 +190,24 @@ impl PyReplayRing {
             next_obs: no.as_slice().map_err(nc)?,
         };
         let (ring, lane) = (&self.ring, &self.lanes[stream]);
-        py.detach(|| match lane.try_lock() {
+        let insert = || match lane.try_lock() {
             Ok(mut l) => ring.add_batch(&mut l, &batch),
             Err(TryLockError::Poisoned(p)) => ring.add_batch(&mut p.into_inner(), &batch),
             // Another thread is on this lane: insert without linking (correct, never waits;
             // costs one extra frame per env).
             Err(TryLockError::WouldBlock) => ring.add_batch(&mut Lane::new(), &batch),
-        })
+        };
+        // Releasing the GIL hands it to a waiting thread (a wake-up and a context switch):
+        // worth it only when the copy is long enough for another thread to use the time.
+        // An insert never waits for anything that needs the GIL, so holding it is safe.
+        let bytes = 2 * std::mem::size_of_val(batch.obs);
+        if bytes >= DETACH_MIN_BYTES { py.detach(insert) } else { insert() }
         .map_err(to_py)?;
         Ok(())
     }
 
+    /// Fills `out` (or, without `out`, the arrays of the previous result if nothing else
+    /// refers to them any more, else new ones) with a batch of `batch_size`.
     fn sample_typed<'py, T: ObsElement + Element>(
         &self,
         py: Python<'py>,
@@ -157,48 +218,42 @@ impl PyReplayRing {
         let mut dims = vec![b];
         dims.extend_from_slice(self.ring.obs_shape());
         let ad = self.ring.action_dim();
+        let own = out.is_none();
         let d = match out {
             Some(d) => d,
             None => {
                 let d = PyDict::new(py);
-                d.set_item("obs", PyArrayDyn::<T>::zeros(py, IxDyn(&dims), false))?;
-                d.set_item("actions", numpy::PyArray2::<f32>::zeros(py, [b, ad], false))?;
-                d.set_item("rewards", PyArray1::<f32>::zeros(py, b, false))?;
-                d.set_item("next_obs", PyArrayDyn::<T>::zeros(py, IxDyn(&dims), false))?;
-                d.set_item("terminated", PyArray1::<bool>::zeros(py, b, false))?;
-                d.set_item("truncated", PyArray1::<bool>::zeros(py, b, false))?;
-                d.set_item("indices", PyArray1::<i64>::zeros(py, b, false))?;
+                if let Some(spare) = self.take_spare::<T>(py, b)? {
+                    for (k, a) in KEYS.iter().zip(spare) {
+                        d.set_item(k, a)?;
+                    }
+                } else {
+                    // Zeroed, so no uninitialised memory is ever seen by Rust or Python; the
+                    // cost is only paid when the previous arrays are still in use.
+                    d.set_item("obs", PyArrayDyn::<T>::zeros(py, IxDyn(&dims), false))?;
+                    d.set_item("actions", numpy::PyArray2::<f32>::zeros(py, [b, ad], false))?;
+                    d.set_item("rewards", PyArray1::<f32>::zeros(py, b, false))?;
+                    d.set_item("next_obs", PyArrayDyn::<T>::zeros(py, IxDyn(&dims), false))?;
+                    d.set_item("terminated", PyArray1::<bool>::zeros(py, b, false))?;
+                    d.set_item("truncated", PyArray1::<bool>::zeros(py, b, false))?;
+                    d.set_item("indices", PyArray1::<i64>::zeros(py, b, false))?;
+                }
                 d
             }
         };
         let get = |k: &str| -> PyResult<Bound<'py, PyAny>> {
             d.get_item(k)?.ok_or_else(|| PyValueError::new_err(format!("out has no key {k:?}")))
         };
-        let arr = |k: &'static str, want: Want, row: &[usize]| -> PyResult<Bound<'py, PyUntypedArray>> {
-            let a = get(k)?;
-            let u = a.cast::<PyUntypedArray>().map_err(|_| PyTypeError::new_err(format!("out[{k:?}] is not a numpy array")))?;
-            let p = prep(u, k, want, Some(b), row)?;
-            if !p.is(u) {
-                return Err(PyValueError::new_err(format!("out[{k:?}] must be a C-contiguous array of the right dtype")));
-            }
-            Ok(p)
-        };
-        let dtype_name = self.ring.dtype().name();
-        let (o, no) = (arr("obs", Want::Exact(dtype_name), self.ring.obs_shape())?, arr("next_obs", Want::Exact(dtype_name), self.ring.obs_shape())?);
-        let a = arr("actions", Want::Exact("float32"), &[ad])?;
-        let r = arr("rewards", Want::Exact("float32"), &[])?;
-        let te = arr("terminated", Want::Exact("bool"), &[])?;
-        let tr = arr("truncated", Want::Exact("bool"), &[])?;
-        let ix = arr("indices", Want::Exact("int64"), &[])?;
+        let shape = self.ring.obs_shape();
+        let dt = self.ring.dtype().name();
+        let mut o = out_array::<T>(&get("obs")?, "obs", dt, b, shape)?;
+        let mut no = out_array::<T>(&get("next_obs")?, "next_obs", dt, b, shape)?;
+        let mut a = out_array::<f32>(&get("actions")?, "actions", "float32", b, &[ad])?;
+        let mut r = out_array::<f32>(&get("rewards")?, "rewards", "float32", b, &[])?;
+        let mut te = out_array::<bool>(&get("terminated")?, "terminated", "bool", b, &[])?;
+        let mut tr = out_array::<bool>(&get("truncated")?, "truncated", "bool", b, &[])?;
+        let mut ix = out_array::<i64>(&get("indices")?, "indices", "int64", b, &[])?;
         {
-            let we = |k: &'static str| move |e: numpy::BorrowError| PyValueError::new_err(format!("out[{k:?}]: {e}"));
-            let mut o = o.cast::<PyArrayDyn<T>>()?.try_readwrite().map_err(we("obs"))?;
-            let mut no = no.cast::<PyArrayDyn<T>>()?.try_readwrite().map_err(we("next_obs"))?;
-            let mut a = a.cast::<PyArrayDyn<f32>>()?.try_readwrite().map_err(we("actions"))?;
-            let mut r = r.cast::<PyArrayDyn<f32>>()?.try_readwrite().map_err(we("rewards"))?;
-            let mut te = te.cast::<PyArrayDyn<bool>>()?.try_readwrite().map_err(we("terminated"))?;
-            let mut tr = tr.cast::<PyArrayDyn<bool>>()?.try_readwrite().map_err(we("truncated"))?;
-            let mut ix = ix.cast::<PyArrayDyn<i64>>()?.try_readwrite().map_err(we("indices"))?;
             let nc = |e: numpy::AsSliceError| PyValueError::new_err(e.to_string());
             let mut so = SampleOut {
                 obs: o.as_slice_mut().map_err(nc)?,
@@ -212,8 +267,71 @@ impl PyReplayRing {
             let ring = &self.ring;
             py.detach(|| ring.sample_into(&mut so)).map_err(to_py)?;
         }
+        drop((o, no, a, r, te, tr, ix));
+        if own {
+            let spare = KEYS.map(|k| d.get_item(k).ok().flatten().expect("set above").unbind());
+            *self.spare.lock().unwrap_or_else(|e| e.into_inner()) = Some(spare);
+        }
         Ok(d)
     }
+
+    /// The previous result's arrays if they can be handed out again: nothing else refers to
+    /// them (no reference but ours, no weak reference: no one can see them change) and they
+    /// still have the dtype, shape, layout and writeability of a batch of `b`.
+    fn take_spare<T: ObsElement + Element>(&self, py: Python<'_>, b: usize) -> PyResult<Option<Spare>> {
+        let Some(spare) = self.spare.lock().unwrap_or_else(|e| e.into_inner()).take() else {
+            return Ok(None);
+        };
+        let weak_refs = py.import("weakref")?.getattr("getweakrefcount")?;
+        for a in &spare {
+            let a = a.bind(py);
+            // SAFETY: `a` is a live object (we hold a strong reference) and the GIL is held.
+            let refs = unsafe { pyo3::ffi::Py_REFCNT(a.as_ptr()) };
+            if refs != 1 || weak_refs.call1((a,))?.extract::<usize>()? != 0 {
+                return Ok(None);
+            }
+        }
+        let shape = self.ring.obs_shape();
+        let ad = [self.ring.action_dim()];
+        let rows: [&[usize]; 7] = [shape, &ad, &[], shape, &[], &[], &[]];
+        let fits = |i: usize| {
+            let a = spare[i].bind(py);
+            match i {
+                0 | 3 => writable::<T>(a, b, rows[i]),
+                1 | 2 => writable::<f32>(a, b, rows[i]),
+                4 | 5 => writable::<bool>(a, b, rows[i]),
+                _ => writable::<i64>(a, b, rows[i]),
+            }
+        };
+        Ok((0..7).all(fits).then_some(spare))
+    }
+}
+
+/// Whether `a` is a writeable C-contiguous `(b, *row)` array of `T` (not borrowed elsewhere).
+fn writable<T: Element>(a: &Bound<'_, PyAny>, b: usize, row: &[usize]) -> bool {
+    exact::<T>(a, Some(b), row).is_some_and(|u| u.cast::<PyArrayDyn<T>>().is_ok_and(|t| t.try_readwrite().is_ok()))
+}
+
+/// `out[k]` as a writeable `(b, *row)` array of `T`, or an error naming the problem.
+fn out_array<'py, T: Element>(
+    a: &Bound<'py, PyAny>,
+    k: &'static str,
+    dtype: &'static str,
+    b: usize,
+    row: &[usize],
+) -> PyResult<PyReadwriteArrayDyn<'py, T>> {
+    let u = match exact::<T>(a, Some(b), row) {
+        Some(u) => u,
+        None => {
+            let u = a.cast::<PyUntypedArray>().map_err(|_| PyTypeError::new_err(format!("out[{k:?}] is not a numpy array")))?;
+            let p = prep(u, k, Want::Exact(dtype), Some(b), row)?;
+            if !p.is(u) {
+                return Err(PyValueError::new_err(format!("out[{k:?}] must be a C-contiguous array of the right dtype")));
+            }
+            p
+        }
+    };
+    u.cast::<PyArrayDyn<T>>()?.try_readwrite().map_err(|e| PyValueError::new_err(format!("out[{k:?}]: {e}")))
 }
 
 #[pymethods]
@@ -267,23 +385,9 @@ impl PyReplayRing {
         if stream >= LANES {
             return Err(PyValueError::new_err(format!("stream must be in 0..{LANES}, got {stream}")));
         }
-        let shape = self.ring.obs_shape();
-        let o = prep(obs, "obs", self.obs_want(), None, shape)?;
-        let n = o.shape()[0];
-        let no = prep(next_obs, "next_obs", self.obs_want(), Some(n), shape)?;
-        let a = prep(actions, "actions", Want::Float32, Some(n), &[self.ring.action_dim()])?;
-        let r = prep(rewards, "rewards", Want::Float32, Some(n), &[])?;
-        let te = prep(terminated, "terminated", Want::Bool, Some(n), &[])?;
-        let tr = prep(truncated, "truncated", Want::Bool, Some(n), &[])?;
-        if n > self.ring.capacity() {
-            return Err(PyValueError::new_err(format!(
-                "a batch of {n} transitions is larger than the ring's capacity {}",
-                self.ring.capacity()
-            )));
-        }
         match self.ring.dtype() {
-            ObsDtype::U8 => self.add_typed::<u8>(py, &o, &no, &a, &r, &te, &tr, stream),
-            ObsDtype::F32 => self.add_typed::<f32>(py, &o, &no, &a, &r, &te, &tr, stream),
+            ObsDtype::U8 => self.add_typed::<u8>(py, obs, actions, rewards, terminated, truncated, next_obs, stream),
+            ObsDtype::F32 => self.add_typed::<f32>(py, obs, actions, rewards, terminated, truncated, next_obs, stream),
         }
     }
 

@@ -9,6 +9,8 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
+use dirl_render::batch::render_batch;
+use dirl_render::{BatchRenderer, Camera, RenderConfig};
 use dirl_sim::env::{EnvConfig, EnvInfo, StartMode};
 use dirl_sim::reward::RewardKind;
 use dirl_sim::sensors::{RANGE_FINDERS, SENSOR_COUNT, SENSOR_NAMES};
@@ -146,6 +148,27 @@ pub struct PyVecEnv {
     inner: VecEnv,
     reward_name: &'static str,
     track: Arc<Track>,
+    render: Option<RenderState>,
+}
+
+/// The renderer of a batch with images, and its scratch buffers.
+struct RenderState {
+    renderer: BatchRenderer,
+    cameras: Vec<Camera>,
+    speed_bar: bool,
+}
+
+impl RenderState {
+    /// Renders every car's view (GIL released by the caller).
+    fn images(&mut self, inner: &VecEnv) -> Result<Vec<u8>, dirl_render::RenderError> {
+        let mut out = Vec::new();
+        render_batch(inner, &mut self.renderer, &mut self.cameras, self.speed_bar, &mut out)?;
+        Ok(out)
+    }
+}
+
+fn render_err(e: dirl_render::RenderError) -> PyErr {
+    pyo3::exceptions::PyRuntimeError::new_err(format!("rendering failed: {e}"))
 }
 
 struct Outputs {
@@ -191,10 +214,15 @@ fn info_dict<'py>(py: Python<'py>, infos: &[EnvInfo]) -> PyResult<Bound<'py, PyD
 }
 
 impl PyVecEnv {
-    fn obs_dict<'py>(&self, py: Python<'py>, sensors: Vec<f32>) -> PyResult<Bound<'py, PyDict>> {
+    fn obs_dict<'py>(&self, py: Python<'py>, sensors: Vec<f32>, images: Option<Vec<u8>>) -> PyResult<Bound<'py, PyDict>> {
         let n = self.inner.num_envs();
         let d = PyDict::new(py);
         d.set_item("sensors", Array2::from_shape_vec((n, SENSOR_COUNT), sensors).expect("n x K").into_pyarray(py))?;
+        if let (Some(img), Some(r)) = (images, self.render.as_ref()) {
+            let (h, w) = (r.renderer.height() as usize, r.renderer.width() as usize);
+            let arr = numpy::ndarray::Array4::from_shape_vec((n, 3, h, w), img).expect("n x 3 x h x w");
+            d.set_item("image", arr.into_pyarray(py))?;
+        }
         Ok(d)
     }
 
@@ -232,7 +260,9 @@ impl PyVecEnv {
 impl PyVecEnv {
     #[new]
     #[pyo3(signature = (track, num_envs = 1, seed = None, reward = "eq7", max_steps = 10_000, threads = None,
-        substeps = 4, random_start = false, perturb = 0.0, start_speed = 0.0, range_finder_angles = None))]
+        substeps = 4, random_start = false, perturb = 0.0, start_speed = 0.0, range_finder_angles = None,
+        image = true, image_size = (64, 64), hfov = 65.0, render_backend = None, appearance_seed = None,
+        speed_bar = true, expert_speed = 1.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -247,7 +277,17 @@ impl PyVecEnv {
         perturb: f64,
         start_speed: f64,
         range_finder_angles: Option<Vec<f64>>,
+        image: bool,
+        image_size: (i64, i64),
+        hfov: f64,
+        render_backend: Option<String>,
+        appearance_seed: Option<&Bound<'_, PyAny>>,
+        speed_bar: bool,
+        expert_speed: f64,
     ) -> PyResult<Self> {
+        if !(expert_speed.is_finite() && (0.2..=1.5).contains(&expert_speed)) {
+            return Err(PyValueError::new_err(format!("expert_speed must be in [0.2, 1.5], got {expert_speed}")));
+        }
         if num_envs < 1 {
             return Err(PyValueError::new_err(format!("num_envs must be at least 1, got {num_envs}")));
         }
@@ -269,6 +309,9 @@ impl PyVecEnv {
         let kind = RewardKind::from_name(reward).map_err(to_py)?;
         let track = track_arg(py, track)?;
         let mut cfg = EnvConfig::new((*track).clone());
+        if expert_speed != 1.0 {
+            cfg.set_expert(dirl_sim::expert::ExpertParams::default().scaled(expert_speed));
+        }
         cfg.reward = kind;
         cfg.max_steps = max_steps as u32;
         cfg.substeps = substeps as u32;
@@ -291,8 +334,27 @@ impl PyVecEnv {
         }
         let n = num_envs as usize;
         let threads = threads.map(|t| t as usize);
-        let inner = py.detach(move || VecEnv::new(cfg, n, seed, threads)).map_err(to_py)?;
-        Ok(PyVecEnv { inner, reward_name: kind.name(), track })
+        let (h, w) = image_size;
+        if image && !((8..=1024).contains(&h) && (8..=1024).contains(&w)) {
+            return Err(PyValueError::new_err(format!("image_size must be (height, width) within 8..=1024, got ({h}, {w})")));
+        }
+        if !hfov.is_finite() {
+            return Err(PyValueError::new_err("hfov must be finite"));
+        }
+        let appearance_seed = seed_arg(appearance_seed)?;
+        let render_track = track.clone();
+        let (inner, render) = py.detach(move || -> PyResult<_> {
+            let inner = VecEnv::new(cfg, n, seed, threads).map_err(to_py)?;
+            let render = if image {
+                let rc = RenderConfig { width: w as u32, height: h as u32, hfov_deg: hfov as f32, backend: render_backend, appearance_seed };
+                let renderer = BatchRenderer::new(&render_track, n, rc).map_err(render_err)?;
+                Some(RenderState { renderer, cameras: Vec::with_capacity(n), speed_bar })
+            } else {
+                None
+            };
+            Ok((inner, render))
+        })?;
+        Ok(PyVecEnv { inner, reward_name: kind.name(), track, render })
     }
 
     #[getter]
@@ -326,24 +388,33 @@ impl PyVecEnv {
     fn reset<'py>(&mut self, py: Python<'py>, seed: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyTuple>> {
         let seed = seed_arg(seed)?;
         let mut out = Outputs::new(self.inner.num_envs());
-        let inner = &mut self.inner;
-        py.detach(|| inner.reset(seed, out.views()));
+        let (inner, render) = (&mut self.inner, &mut self.render);
+        let images = py.detach(|| {
+            inner.reset(seed, out.views());
+            render.as_mut().map(|r| r.images(inner)).transpose()
+        }).map_err(render_err)?;
         let info = info_dict(py, &out.infos)?;
-        let obs = self.obs_dict(py, out.sensors)?;
+        let obs = self.obs_dict(py, out.sensors, images)?;
         PyTuple::new(py, [obs.into_any(), info.into_any()])
     }
 
-    /// Steps every car. Returns `(obs, reward, terminated, truncated, info)`.
-    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>) -> PyResult<Bound<'py, PyTuple>> {
+    /// Steps every car. Returns `(obs, reward, terminated, truncated, info)`. `gears`: an
+    /// optional int array (N,) of gears chosen by the drivers (-1 reverse, 0 neutral, 1..6)
+    /// instead of the automatic gearbox.
+    #[pyo3(signature = (actions, gears = None))]
+    fn step<'py>(&mut self, py: Python<'py>, actions: &Bound<'py, PyAny>, gears: Option<Vec<i32>>) -> PyResult<Bound<'py, PyTuple>> {
         let actions = self.read_actions(actions)?;
         let mut out = Outputs::new(self.inner.num_envs());
-        let inner = &mut self.inner;
-        py.detach(|| inner.step(&actions, out.views())).map_err(to_py)?;
+        let (inner, render) = (&mut self.inner, &mut self.render);
+        let images = py.detach(|| -> PyResult<Option<Vec<u8>>> {
+            inner.step_with_gears(&actions, gears.as_deref(), out.views()).map_err(to_py)?;
+            render.as_mut().map(|r| r.images(inner)).transpose().map_err(render_err)
+        })?;
         let info = info_dict(py, &out.infos)?;
         let reward = Array1::from_vec(out.rewards).into_pyarray(py);
         let terminated = Array1::from_vec(out.terminated).into_pyarray(py);
         let truncated = Array1::from_vec(out.truncated).into_pyarray(py);
-        let obs = self.obs_dict(py, out.sensors)?;
+        let obs = self.obs_dict(py, out.sensors, images)?;
         PyTuple::new(py, [obs.into_any(), reward.into_any(), terminated.into_any(), truncated.into_any(), info.into_any()])
     }
 
@@ -381,7 +452,7 @@ impl PyVecEnv {
     }
 
     /// The current observation and info without stepping: `(obs, info)`.
-    fn observe<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
+    fn observe<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyTuple>> {
         let n = self.inner.num_envs();
         let mut sensors = vec![0.0f32; n * SENSOR_COUNT];
         let mut infos = vec![EnvInfo::default(); n];
@@ -389,9 +460,23 @@ impl PyVecEnv {
             env.sensors().write(&mut sensors[i * SENSOR_COUNT..(i + 1) * SENSOR_COUNT]);
             infos[i] = *env.info();
         }
+        let (inner, render) = (&self.inner, &mut self.render);
+        let images = py.detach(|| render.as_mut().map(|r| r.images(inner)).transpose()).map_err(render_err)?;
         let info = info_dict(py, &infos)?;
-        let obs = self.obs_dict(py, sensors)?;
+        let obs = self.obs_dict(py, sensors, images)?;
         PyTuple::new(py, [obs.into_any(), info.into_any()])
+    }
+
+    /// Whether observations carry `"image"`, and its (height, width).
+    #[getter]
+    fn image_size(&self) -> Option<(u32, u32)> {
+        self.render.as_ref().map(|r| (r.renderer.height(), r.renderer.width()))
+    }
+
+    /// The graphics adapter that renders the images (None without images).
+    #[getter]
+    fn render_adapter(&self) -> Option<String> {
+        self.render.as_ref().map(|r| r.renderer.adapter_info())
     }
 
     /// World positions (x, y, z) and headings (rad) of the cars, float64 (N, 4).

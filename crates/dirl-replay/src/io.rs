@@ -42,13 +42,13 @@ impl ReplayRing {
         w.write_all(&seed)?;
         w.write_all(&stream.to_le_bytes())?;
         w.write_all(&word_pos.to_le_bytes())?;
-        let (stride, _) = self.layout();
-        let (seqs, data, cursor, live) = self.raw_parts();
+        let stride = self.slot_words();
+        let (cursor, _) = self.counters();
         w.write_all(&cursor.load(Ordering::Acquire).to_le_bytes())?;
-        w.write_all(&live.load(Ordering::Relaxed).to_le_bytes())?;
+        w.write_all(&(self.len() as u64).to_le_bytes())?;
         let mut buf = vec![0u8; (stride + 1) * 8];
-        for (pos, seq) in seqs.iter().enumerate() {
-            let words = &data[pos * stride..(pos + 1) * stride];
+        for pos in 0..self.capacity() {
+            let (seq, words) = (self.seq(pos), self.slot(pos));
             loop {
                 let s1 = seq.load(Ordering::Acquire);
                 if s1 & 1 == 1 {
@@ -107,11 +107,13 @@ impl ReplayRing {
         let live = rd_u64(&mut r)?;
         let ring = ReplayRing::new(capacity, &shape, dtype, action_dim, seed)?;
         ring.set_rng_state(rseed, stream, word_pos);
-        let (stride, _) = ring.layout();
-        let (seqs, data, cur, liv) = ring.raw_parts();
+        let stride = ring.slot_words();
+        let (cur, liv) = ring.counters();
+        let live = i64::try_from(live).map_err(|_| bad("corrupt transition count"))?;
         let mut buf = vec![0u8; (stride + 1) * 8];
         let mut b8 = [0u8; 8];
-        for (pos, seq) in seqs.iter().enumerate() {
+        for pos in 0..capacity {
+            let seq = ring.seq(pos);
             r.read_exact(&mut buf).map_err(|_| bad("truncated file"))?;
             b8.copy_from_slice(&buf[..8]);
             let s = u64::from_le_bytes(b8);
@@ -119,7 +121,7 @@ impl ReplayRing {
                 return Err(bad("corrupt slot sequence number"));
             }
             seq.store(s, Ordering::Relaxed);
-            for (k, x) in data[pos * stride..(pos + 1) * stride].iter().enumerate() {
+            for (k, x) in ring.slot(pos).iter().enumerate() {
                 b8.copy_from_slice(&buf[8 + 8 * k..16 + 8 * k]);
                 x.store(u64::from_le_bytes(b8), Ordering::Relaxed);
             }

@@ -44,8 +44,8 @@
 //!
 //! * `cursor: AtomicU64` hands out absolute indices; a batch reserves its `N + ghosts` slots
 //!   with one `fetch_add`. Absolute index `a` lives in slot `a % capacity`.
-//! * `seq[slot]`: `0` never written, `2a + 1` being written with index `a`, `2a + 2` holds
-//!   index `a`. The writer of `a` waits until the slot holds `a - capacity` (it only ever
+//! * `seq[slot]` (the slot's first word, in the cache line of its metadata): `0` never
+//!   written, `2a + 1` being written with index `a`, `2a + 2` holds index `a`. The writer of `a` waits until the slot holds `a - capacity` (it only ever
 //!   waits for a writer one full lap behind, never for a reader), stores `2a + 1`, issues a
 //!   release fence, writes the words (relaxed atomic stores), then stores `2a + 2` (release).
 //! * A reader loads `seq` (acquire), copies the words (relaxed), issues an acquire fence and
@@ -54,6 +54,24 @@
 //! * Sampling draws slot positions uniformly in `0..min(cursor, capacity)` and rejects
 //!   ghosts, slots being written and dead transitions, drawing again: a uniform draw over
 //!   the complete transitions, with replacement.
+//! * `live` (what `len()` reports) is updated once a batch by its net change; it is signed
+//!   because a writer may account for evicting transitions before their own writer has
+//!   accounted for writing them (`len()` clamps at 0).
+//!
+//! # Sampling speed
+//!
+//! All `B` positions are drawn first (into the `indices` output: nothing is allocated), then
+//! gathered in one pass, then rejected rows are redrawn one by one in row order. The gather
+//! works on chunks of 32 rows: a *touch* pass first loads (and discards) the cache lines the
+//! rows will need, with independent loads, so that the ~5 cache misses of a row (slot line,
+//! `obs` slot line, frames) overlap across rows instead of being serialised behind each
+//! row's copy; then each row is copied once, straight into the output, and validated by
+//! re-reading the two sequence numbers (no second pass over the data). Copies go word to
+//! word with relaxed atomic loads (four at a time), which do not vectorise: one core then
+//! copies slower than `memcpy`, so batches of at least 1 MiB of frames are split in halves
+//! gathered on two threads with `rayon::join` (the global rayon pool; `RAYON_NUM_THREADS`
+//! applies). Small batches stay on the calling thread: waking a pool thread costs more than
+//! it saves there.
 //!
 //! The protocol is model-checked with loom (`tests/loom.rs`, `scripts/test-loom.sh`) and
 //! stress-tested with real threads (`tests/stress.rs`).

@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{ReplayError, Result, shape_str};
-use crate::sync::{AtomicU64, Ordering, backoff, fence};
+use crate::sync::{AtomicI64, AtomicU64, Ordering, backoff, fence};
 
 /// Element type of the stored observations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -54,7 +54,7 @@ impl ObsDtype {
 }
 
 /// Rust element types that observations can have: `u8` (images) and `f32` (features).
-pub trait ObsElement: bytemuck::Pod {
+pub trait ObsElement: bytemuck::Pod + Send + Sync {
     const DTYPE: ObsDtype;
 }
 impl ObsElement for u8 {
@@ -95,6 +95,24 @@ pub struct SampleOut<'a, T> {
     pub indices: &'a mut [i64],
 }
 
+impl<T> SampleOut<'_, T> {
+    /// Rows `..row` and `row..` as two outputs (to gather them on two threads).
+    #[cfg(not(loom))]
+    fn split_at(&mut self, row: usize, frame_len: usize, action_dim: usize) -> (SampleOut<'_, T>, SampleOut<'_, T>) {
+        let (obs0, obs1) = self.obs.split_at_mut(row * frame_len);
+        let (next0, next1) = self.next_obs.split_at_mut(row * frame_len);
+        let (act0, act1) = self.actions.split_at_mut(row * action_dim);
+        let (rew0, rew1) = self.rewards.split_at_mut(row);
+        let (te0, te1) = self.terminated.split_at_mut(row);
+        let (tr0, tr1) = self.truncated.split_at_mut(row);
+        let (ix0, ix1) = self.indices.split_at_mut(row);
+        (
+            SampleOut { obs: obs0, actions: act0, rewards: rew0, next_obs: next0, terminated: te0, truncated: tr0, indices: ix0 },
+            SampleOut { obs: obs1, actions: act1, rewards: rew1, next_obs: next1, terminated: te1, truncated: tr1, indices: ix1 },
+        )
+    }
+}
+
 /// Per-writer memory of where each env's latest observation is stored, so that the next
 /// step of the same env can point at it instead of storing its `obs` a second time.
 ///
@@ -104,6 +122,8 @@ pub struct SampleOut<'a, T> {
 #[derive(Clone, Debug, Default)]
 pub struct Lane {
     prev: Vec<Option<u64>>,
+    /// Scratch of `add_batch` (the links of the batch being inserted), kept to not allocate.
+    link: Vec<Option<u64>>,
 }
 
 impl Lane {
@@ -131,6 +151,19 @@ const IS_TRANSITION: u64 = 1 << 34;
 /// Word 0 of a ghost slot (it holds only a frame).
 const NO_OBS: u64 = u64::MAX;
 
+/// Rows a sampler prepares (touches) and then copies at a time: a chunk of small frames
+/// stays in L1/L2 between the two passes.
+#[cfg(not(loom))]
+const CHUNK: usize = 32;
+#[cfg(loom)]
+const CHUNK: usize = 1;
+/// Slots of at most this many words are touched line by line before they are copied.
+#[cfg(not(loom))]
+const TOUCH_ALL_MAX_WORDS: usize = 512;
+/// Batches of at least this many frame bytes (obs + next_obs) are gathered on two threads.
+#[cfg(not(loom))]
+const PARALLEL_MIN_BYTES: usize = 1 << 20;
+
 /// A fixed-capacity, lock-free ring of transitions. See the crate docs for the layout and
 /// the protocol.
 pub struct ReplayRing {
@@ -141,17 +174,21 @@ pub struct ReplayRing {
     frame_elems: usize,
     frame_bytes: usize,
 
+    /// Words of metadata after the sequence number: `obs_ptr`, reward and flags, actions.
     meta_words: usize,
+    /// Words a slot: 1 (sequence number) + `meta_words` + the frame.
     stride: usize,
-    /// Per slot: 0 = never written, `2a + 1` = absolute index `a` being written,
-    /// `2a + 2` = holds absolute index `a`.
-    seqs: Box<[AtomicU64]>,
-    /// `capacity * stride` words: per slot `meta_words` of metadata then the frame.
+    /// `capacity * stride` words. Per slot: its sequence number (0 = never written,
+    /// `2a + 1` = absolute index `a` being written, `2a + 2` = holds absolute index `a`),
+    /// then `meta_words` of metadata, then the frame. The sequence number shares the slot's
+    /// first cache line with the metadata: a reader's first miss brings both, and writers of
+    /// neighbouring slots do not share a line of sequence numbers.
     data: Box<[AtomicU64]>,
     /// Next absolute index to hand out (slots are reserved with one `fetch_add` a batch).
     cursor: AtomicU64,
-    /// Transitions (not ghosts) currently stored.
-    live: AtomicU64,
+    /// Transitions (not ghosts) currently stored, updated once a batch. Signed: a writer
+    /// may account for the transitions it evicts before their writer accounted for them.
+    live: AtomicI64,
     seed: u64,
     rng: Mutex<ChaCha8Rng>,
 }
@@ -192,18 +229,34 @@ fn store_bytes(words: &[AtomicU64], bytes: &[u8]) {
 
 #[inline]
 fn load_bytes(words: &[AtomicU64], out: &mut [u8]) {
-    let n = out.len();
-    let mut chunks = out.chunks_exact_mut(8);
-    for (w, c) in words.iter().zip(&mut chunks) {
-        c.copy_from_slice(&w.load(Ordering::Relaxed).to_ne_bytes());
-    }
-    let rem = chunks.into_remainder();
-    if !rem.is_empty() {
-        if let Some(w) = words.get(n / 8) {
-            let b = w.load(Ordering::Relaxed).to_ne_bytes();
-            let k = rem.len();
-            rem.copy_from_slice(&b[..k]);
+    let whole = out.len() / 8 * 8;
+    let (head, rem) = out.split_at_mut(whole);
+    match bytemuck::try_cast_slice_mut::<u8, u64>(head) {
+        // The usual case (numpy's buffers are aligned): word to word, four at a time, so the
+        // loop is a plain run of independent loads and stores (atomic loads do not vectorise).
+        Ok(dst) => {
+            let mut d4 = dst.chunks_exact_mut(4);
+            let mut w4 = words.chunks_exact(4);
+            for (d, w) in (&mut d4).zip(&mut w4) {
+                d[0] = w[0].load(Ordering::Relaxed);
+                d[1] = w[1].load(Ordering::Relaxed);
+                d[2] = w[2].load(Ordering::Relaxed);
+                d[3] = w[3].load(Ordering::Relaxed);
+            }
+            for (d, w) in d4.into_remainder().iter_mut().zip(w4.remainder()) {
+                *d = w.load(Ordering::Relaxed);
+            }
         }
+        Err(_) => {
+            for (w, c) in words.iter().zip(head.chunks_exact_mut(8)) {
+                c.copy_from_slice(&w.load(Ordering::Relaxed).to_ne_bytes());
+            }
+        }
+    }
+    if let (false, Some(w)) = (rem.is_empty(), words.get(whole / 8)) {
+        let b = w.load(Ordering::Relaxed).to_ne_bytes();
+        let k = rem.len();
+        rem.copy_from_slice(&b[..k]);
     }
 }
 
@@ -263,12 +316,11 @@ impl ReplayRing {
             .ok_or_else(|| ReplayError::Config("obs_shape is too large".into()))?;
         let frame_words = words_for(frame_bytes);
         let meta_words = 2 + action_dim.div_ceil(2);
-        let stride = meta_words + frame_words;
+        let stride = 1 + meta_words + frame_words;
         let total = capacity
             .checked_mul(stride)
             .ok_or_else(|| ReplayError::Config("capacity * observation size overflows".into()))?;
         let data: Box<[AtomicU64]> = (0..total).map(|_| AtomicU64::new(0)).collect();
-        let seqs: Box<[AtomicU64]> = (0..capacity).map(|_| AtomicU64::new(0)).collect();
         Ok(Self {
             obs_shape: obs_shape.to_vec(),
             dtype,
@@ -279,10 +331,9 @@ impl ReplayRing {
 
             meta_words,
             stride,
-            seqs,
             data,
             cursor: AtomicU64::new(0),
-            live: AtomicU64::new(0),
+            live: AtomicI64::new(0),
             seed,
             rng: Mutex::new(ChaCha8Rng::seed_from_u64(seed)),
         })
@@ -312,7 +363,7 @@ impl ReplayRing {
     /// writer (it is then skipped by `sample`), so `len()` can exceed the sampleable count
     /// by that much once the ring has wrapped.
     pub fn len(&self) -> usize {
-        self.live.load(Ordering::Relaxed) as usize
+        self.live.load(Ordering::Relaxed).max(0) as usize
     }
     pub fn is_empty(&self) -> bool {
         self.len() == 0
@@ -323,44 +374,43 @@ impl ReplayRing {
     }
     /// Bytes held by the ring's slot storage.
     pub fn memory_bytes(&self) -> usize {
-        (self.data.len() + self.seqs.len()) * 8
+        self.data.len() * 8
     }
 
+    /// The sequence number of slot `pos`.
     #[inline]
-    fn slot(&self, pos: usize) -> &[AtomicU64] {
-        &self.data[pos * self.stride..(pos + 1) * self.stride]
+    pub(crate) fn seq(&self, pos: usize) -> &AtomicU64 {
+        &self.data[pos * self.stride]
+    }
+
+    /// The words of slot `pos` after its sequence number: metadata, then the frame.
+    #[inline]
+    pub(crate) fn slot(&self, pos: usize) -> &[AtomicU64] {
+        &self.data[pos * self.stride + 1..(pos + 1) * self.stride]
     }
 
     /// Waits for the writer of absolute index `a - capacity` (only ever waits when a writer
-    /// has been lapped: never for readers), marks the slot as being written and accounts for
-    /// the transition it evicts. Returns the slot position.
-    fn begin_write(&self, a: u64) -> usize {
+    /// has been lapped: never for readers) and marks the slot as being written. Returns the
+    /// slot position and whether the slot held a transition (which is now evicted).
+    fn begin_write(&self, a: u64) -> (usize, bool) {
         let c = self.capacity as u64;
         let pos = (a % c) as usize;
         let expected = if a < c { 0 } else { 2 * (a - c + 1) };
-        let seq = &self.seqs[pos];
+        let seq = self.seq(pos);
         while seq.load(Ordering::Acquire) != expected {
             backoff();
         }
-        if expected != 0 && self.slot(pos)[1].load(Ordering::Relaxed) & IS_TRANSITION != 0 {
-            self.live.fetch_sub(1, Ordering::Relaxed);
-        }
+        let evicted = expected != 0 && self.slot(pos)[1].load(Ordering::Relaxed) & IS_TRANSITION != 0;
         seq.store(2 * a + 1, Ordering::Relaxed);
         // Orders the odd sequence number before every data store below: a reader that sees
         // any of the new data (and fences) then sees the sequence number change.
         fence(Ordering::Release);
-        pos
+        (pos, evicted)
     }
 
-    fn end_write(&self, a: u64, pos: usize, transition: bool) {
-        if transition {
-            self.live.fetch_add(1, Ordering::Relaxed);
-        }
-        self.seqs[pos].store(2 * a + 2, Ordering::Release);
-    }
-
-    fn write_slot(&self, a: u64, meta0: u64, meta1: u64, actions: &[f32], frame: &[u8]) {
-        let pos = self.begin_write(a);
+    /// Writes absolute index `a`; returns whether it evicted a transition.
+    fn write_slot(&self, a: u64, meta0: u64, meta1: u64, actions: &[f32], frame: &[u8]) -> bool {
+        let (pos, evicted) = self.begin_write(a);
         let s = self.slot(pos);
         s[0].store(meta0, Ordering::Relaxed);
         s[1].store(meta1, Ordering::Relaxed);
@@ -370,13 +420,14 @@ impl ReplayRing {
             w.store(lo | (hi << 32), Ordering::Relaxed);
         }
         store_bytes(&s[self.meta_words..], frame);
-        self.end_write(a, pos, meta0 != NO_OBS);
+        self.seq(pos).store(2 * a + 2, Ordering::Release);
+        evicted
     }
 
     /// Whether absolute slot `p` still holds exactly `frame` (seqlock read).
     fn frame_matches(&self, p: u64, frame: &[u8]) -> bool {
         let pos = (p % self.capacity as u64) as usize;
-        let seq = &self.seqs[pos];
+        let seq = self.seq(pos);
         let s1 = seq.load(Ordering::Acquire);
         if s1 != 2 * p + 2 {
             return false;
@@ -420,7 +471,8 @@ impl ReplayRing {
         let next: &[u8] = bytemuck::cast_slice(batch.next_obs);
         // Link each env's obs to the frame holding its previous next_obs, if it is still
         // there and is byte for byte the same; otherwise it gets a ghost frame of its own.
-        let mut link: Vec<Option<u64>> = Vec::with_capacity(n);
+        let mut link = std::mem::take(&mut lane.link);
+        link.clear();
         for e in 0..n {
             let frame = &obs[e * fb..(e + 1) * fb];
             link.push(lane.prev[e].filter(|&p| self.frame_matches(p, frame)));
@@ -428,16 +480,18 @@ impl ReplayRing {
         let ghosts = link.iter().filter(|l| l.is_none()).count();
         let slots = n + ghosts;
         if slots > self.capacity {
+            lane.link = link;
             return Err(ReplayError::BatchTooLarge { n, slots, capacity: self.capacity });
         }
         let first = self.cursor.fetch_add(slots as u64, Ordering::Relaxed);
         let mut a = first;
         let ad = self.action_dim;
+        let mut evicted = 0i64;
         for e in 0..n {
             let obs_ptr = match link[e] {
                 Some(p) => p,
                 None => {
-                    self.write_slot(a, NO_OBS, 0, &[], &obs[e * fb..(e + 1) * fb]);
+                    evicted += i64::from(self.write_slot(a, NO_OBS, 0, &[], &obs[e * fb..(e + 1) * fb]));
                     a += 1;
                     a - 1
                 }
@@ -447,19 +501,25 @@ impl ReplayRing {
                 | IS_TRANSITION
                 | if term { TERMINATED } else { 0 }
                 | if trunc { TRUNCATED } else { 0 };
-            self.write_slot(a, obs_ptr, meta1, &batch.actions[e * ad..(e + 1) * ad], &next[e * fb..(e + 1) * fb]);
+            let act = &batch.actions[e * ad..(e + 1) * ad];
+            evicted += i64::from(self.write_slot(a, obs_ptr, meta1, act, &next[e * fb..(e + 1) * fb]));
             // After an episode end the env's next obs is a reset observation: never a link.
             lane.prev[e] = if term || trunc { None } else { Some(a) };
             a += 1;
         }
+        lane.link = link;
+        // One update of the shared counter a batch (not two a slot): fewer contended writes.
+        self.live.fetch_add(n as i64 - evicted, Ordering::Relaxed);
         Ok(Inserted { first_slot: first, slots, ghosts })
     }
 
     /// Reads the transition in slot `pos` into row `row` of `out`; false (row garbage) if
-    /// the slot holds no complete transition right now.
+    /// the slot holds no complete transition right now. One pass over the data: the copy
+    /// goes straight into `out` and is validated afterwards by re-reading the two sequence
+    /// numbers (a failed row is simply overwritten by a later draw).
     fn try_read<T: ObsElement>(&self, pos: usize, row: usize, out: &mut SampleOut<'_, T>) -> bool {
         let c = self.capacity as u64;
-        let seq = &self.seqs[pos];
+        let seq = self.seq(pos);
         let s1 = seq.load(Ordering::Acquire);
         if s1 == 0 || s1 & 1 == 1 {
             return false;
@@ -472,18 +532,16 @@ impl ReplayRing {
             return false;
         }
         let ppos = (p % c) as usize;
-        let pseq = &self.seqs[ppos];
+        let pseq = self.seq(ppos);
         let sp = pseq.load(Ordering::Acquire);
         if sp != 2 * p + 2 {
             return false;
         }
-        let fb = self.frame_bytes;
-        let ad = self.action_dim;
+        let (fl, fb, ad) = (self.frame_elems, self.frame_bytes, self.action_dim);
         {
-            let obs: &mut [u8] = bytemuck::cast_slice_mut(&mut out.obs[row * self.frame_elems..(row + 1) * self.frame_elems]);
+            let obs: &mut [u8] = bytemuck::cast_slice_mut(&mut out.obs[row * fl..(row + 1) * fl]);
             load_bytes(&self.slot(ppos)[self.meta_words..], &mut obs[..fb]);
-            let next: &mut [u8] =
-                bytemuck::cast_slice_mut(&mut out.next_obs[row * self.frame_elems..(row + 1) * self.frame_elems]);
+            let next: &mut [u8] = bytemuck::cast_slice_mut(&mut out.next_obs[row * fl..(row + 1) * fl]);
             load_bytes(&s[self.meta_words..], &mut next[..fb]);
         }
         let act = &mut out.actions[row * ad..(row + 1) * ad];
@@ -509,6 +567,60 @@ impl ReplayRing {
         true
     }
 
+    /// Brings the cache lines `try_read` will need for the drawn slots `positions` closer,
+    /// with independent loads whose values are thrown away (a hint only: nothing here is
+    /// validated or used). Without it, a row's ~5 cache misses are dependent (sequence
+    /// number and metadata, then the `obs` slot, then the frames) and the out-of-order core
+    /// cannot reach the next row's loads behind a row's copy, so small-frame gathers are
+    /// latency-bound. Two passes: each slot's first line (holding `obs_ptr`), then every line
+    /// of both frames (only the first line of large frames, which stream well anyway).
+    #[cfg(not(loom))]
+    fn touch(&self, positions: &[i64]) {
+        let c = self.capacity as u64;
+        let mut obs_ptr = [0u64; CHUNK];
+        for (p, &pos) in obs_ptr.iter_mut().zip(positions) {
+            *p = self.slot(pos as usize)[0].load(Ordering::Relaxed);
+        }
+        let step = if self.stride <= TOUCH_ALL_MAX_WORDS { 8 } else { self.stride };
+        let mut acc = 0u64;
+        for (&p, &pos) in obs_ptr.iter().zip(positions) {
+            // `p` may be garbage (a ghost's marker, a torn read): any slot is a valid hint.
+            for slot in [pos as usize, (p % c) as usize] {
+                let words = &self.data[slot * self.stride..(slot + 1) * self.stride];
+                for w in words.iter().step_by(step) {
+                    acc ^= w.load(Ordering::Relaxed);
+                }
+            }
+        }
+        std::hint::black_box(acc);
+    }
+
+    /// One attempt at every row of `out`: row `r` gets the transition in slot
+    /// `out.indices[r]` (a position drawn by the caller), or `out.indices[r] = -1` if that
+    /// slot holds no complete transition. Large batches are split in two halves gathered on
+    /// two threads (rayon), recursively: a single core's copy loop is slower than the memory
+    /// system (atomic word copies do not vectorise), two cores are not.
+    fn gather<T: ObsElement>(&self, out: &mut SampleOut<'_, T>) {
+        let rows = out.rewards.len();
+        #[cfg(not(loom))]
+        if rows >= 2 && rows * 2 * self.frame_bytes >= PARALLEL_MIN_BYTES {
+            let (mut lo, mut hi) = out.split_at(rows / 2, self.frame_elems, self.action_dim);
+            rayon::join(|| self.gather(&mut lo), || self.gather(&mut hi));
+            return;
+        }
+        for start in (0..rows).step_by(CHUNK) {
+            let end = (start + CHUNK).min(rows);
+            #[cfg(not(loom))]
+            self.touch(&out.indices[start..end]);
+            for row in start..end {
+                let pos = out.indices[row] as usize;
+                if !self.try_read(pos, row, out) {
+                    out.indices[row] = -1;
+                }
+            }
+        }
+    }
+
     fn check_out<T: ObsElement>(&self, out: &SampleOut<'_, T>) -> Result<usize> {
         self.check_dtype::<T>("obs output")?;
         let b = out.rewards.len();
@@ -527,11 +639,13 @@ impl ReplayRing {
     ///
     /// Draws are slot positions, uniform over the slots written so far (`min(written,
     /// capacity)`); a draw landing on a ghost frame, on a slot being overwritten or on a
-    /// transition whose `obs` frame was overwritten is rejected and redrawn, which keeps the
-    /// result uniform over the complete transitions.
+    /// transition whose `obs` frame was overwritten is rejected and redrawn, which keeps each
+    /// row a uniform draw over the complete transitions.
     pub fn sample_with<T: ObsElement, R: Rng + ?Sized>(&self, rng: &mut R, out: &mut SampleOut<'_, T>) -> Result<()> {
-        self.sample_impl(out, |k, hi, idx| {
-            idx.extend((0..k).map(|_| rng.random_range(0..hi)));
+        self.sample_impl(out, |hi, idx| {
+            for i in idx {
+                *i = rng.random_range(0..hi) as i64;
+            }
         })
     }
 
@@ -540,44 +654,46 @@ impl ReplayRing {
     /// generator's lock is held only while indices are drawn, never while copying, and
     /// writers never take it.
     pub fn sample_into<T: ObsElement>(&self, out: &mut SampleOut<'_, T>) -> Result<()> {
-        self.sample_impl(out, |k, hi, idx| {
+        self.sample_impl(out, |hi, idx| {
             let mut rng = self.rng.lock().unwrap_or_else(|e| e.into_inner());
-            idx.extend((0..k).map(|_| rng.random_range(0..hi)));
+            for i in idx {
+                *i = rng.random_range(0..hi) as i64;
+            }
         })
     }
 
-    fn sample_impl<T: ObsElement>(
-        &self,
-        out: &mut SampleOut<'_, T>,
-        mut draw: impl FnMut(usize, u64, &mut Vec<u64>),
-    ) -> Result<()> {
+    /// Slots to draw from: `min(cursor, capacity)`, or `Empty`.
+    fn draw_range(&self) -> Result<u64> {
+        let hi = self.cursor.load(Ordering::Relaxed).min(self.capacity as u64);
+        // `len()` can disagree with a relaxed read of the cursor (found by loom).
+        if hi == 0 || self.is_empty() { Err(ReplayError::Empty) } else { Ok(hi) }
+    }
+
+    /// All `B` positions are drawn first (into `out.indices`, so nothing is allocated), then
+    /// gathered in one (parallel) pass; rows whose draw was rejected are then redrawn one by
+    /// one, in row order. The draws of a row stop at its first accepted one, so every row is
+    /// uniform over the complete transitions, and the sequence of draws depends only on the
+    /// generator and the ring's contents (deterministic).
+    fn sample_impl<T: ObsElement>(&self, out: &mut SampleOut<'_, T>, mut draw: impl FnMut(u64, &mut [i64])) -> Result<()> {
         let b = self.check_out(out)?;
         if b == 0 {
             return Ok(());
         }
-        let mut idx: Vec<u64> = Vec::with_capacity(b);
-        let mut filled = 0;
-        let mut drawn = 0usize;
         // Give up after this many draws (loom: a few, to keep the model small).
         let max_draws = if cfg!(loom) { 4 * b } else { b.saturating_mul(64).saturating_add(4096) };
-        while filled < b {
-            if self.is_empty() {
-                return Err(ReplayError::Empty);
-            }
-            if drawn >= max_draws {
-                return Err(ReplayError::Starved(b));
-            }
-            let hi = self.cursor.load(Ordering::Relaxed).min(self.capacity as u64);
-            if hi == 0 {
-                // `len()` can run ahead of a relaxed read of the cursor (found by loom).
-                return Err(ReplayError::Empty);
-            }
-            idx.clear();
-            draw(b - filled, hi, &mut idx);
-            drawn += idx.len();
-            for &pos in &idx {
-                if self.try_read(pos as usize, filled, out) {
-                    filled += 1;
+        draw(self.draw_range()?, out.indices);
+        let mut drawn = b;
+        self.gather(out);
+        for row in 0..b {
+            while out.indices[row] < 0 {
+                if drawn >= max_draws {
+                    return Err(ReplayError::Starved(b));
+                }
+                draw(self.draw_range()?, &mut out.indices[row..row + 1]);
+                drawn += 1;
+                let pos = out.indices[row] as usize;
+                if !self.try_read(pos, row, out) {
+                    out.indices[row] = -1;
                 }
             }
         }
@@ -586,11 +702,12 @@ impl ReplayRing {
 
     // ---- used by persistence ----
 
-    pub(crate) fn layout(&self) -> (usize, usize) {
-        (self.stride, self.meta_words)
+    /// Words of a slot after its sequence number (what `save` writes after it).
+    pub(crate) fn slot_words(&self) -> usize {
+        self.stride - 1
     }
-    pub(crate) fn raw_parts(&self) -> (&[AtomicU64], &[AtomicU64], &AtomicU64, &AtomicU64) {
-        (&self.seqs, &self.data, &self.cursor, &self.live)
+    pub(crate) fn counters(&self) -> (&AtomicU64, &AtomicI64) {
+        (&self.cursor, &self.live)
     }
     pub(crate) fn rng_state(&self) -> ([u8; 32], u64, u128) {
         let rng = self.rng.lock().unwrap_or_else(|e| e.into_inner());

@@ -2,10 +2,10 @@
 //! `--cfg loom` (see `tests/loom.rs`), so that the model checker explores the real code.
 
 #[cfg(loom)]
-pub(crate) use loom::sync::atomic::{AtomicU64, Ordering, fence};
+pub(crate) use loom::sync::atomic::{AtomicI64, AtomicU64, Ordering, fence};
 
 #[cfg(not(loom))]
-pub(crate) use std::sync::atomic::{AtomicU64, Ordering, fence};
+pub(crate) use std::sync::atomic::{AtomicI64, AtomicU64, Ordering, fence};
 
 /// Back off while a slot is still being written by the writer one lap behind us.
 #[inline]

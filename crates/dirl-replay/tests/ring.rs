@@ -223,3 +223,22 @@ fn image_ring_memory_is_one_copy_per_observation() {
     let ring = ReplayRing::new(1000, &[3, 64, 64], ObsDtype::U8, 3, 0).unwrap();
     assert_eq!(ring.memory_bytes(), 1000 * (frame + 5 * 8));
 }
+
+#[test]
+fn large_batches_gathered_on_two_threads_are_right_and_deterministic() {
+    // 300 rows of two 4 KiB frames (2.4 MB) take the parallel gather path; a frame length
+    // that is not a multiple of 8 exercises the partial last word there too.
+    let flen = 4099;
+    let ring = |seed| {
+        let r = ReplayRing::new(400, &[flen], ObsDtype::U8, 3, seed).unwrap();
+        let mut lane = Lane::new();
+        for t in 0..60 {
+            insert_step(&r, &mut lane, 0, 8, t, flen);
+        }
+        r
+    };
+    let (a, b) = (ring(11), ring(11));
+    let (oa, ob) = (sample_check(&a, 300, flen), sample_check(&b, 300, flen));
+    assert_eq!(oa.idx, ob.idx);
+    assert_eq!(oa.obs, ob.obs);
+}

@@ -74,3 +74,9 @@ fn two_writers_two_samplers_small_ring() {
 fn three_writers_one_sampler_medium_ring() {
     stress(1021, 3, 1, 8, 5_000, 64);
 }
+
+#[test]
+fn large_frames_two_writers_one_sampler() {
+    // Frames of 16 KiB: the samplers' batches of 32 (1 MiB) take the parallel gather path.
+    stress(300, 2, 1, 4, 150, 16 * 1024);
+}

@@ -222,7 +222,9 @@ impl Drivetrain {
         let floor = if throttle > 0.05 && self.gear != 0 { 3000.0 } else { car.idle_rpm };
         self.rpm = wheel_rpm.max(floor).min(car.rev_limit_rpm + 200.0);
         let mut drive = 0.0;
-        if self.shift_left <= 0.0 && self.gear != 0 && brake < 0.05 {
+        // Throttle and brake act together (as in TORCS): a learned policy's brake output is
+        // rarely exactly 0, and it must not cut the engine.
+        if self.shift_left <= 0.0 && self.gear != 0 {
             let torque = throttle * car.torque(self.rpm);
             let ratio = car.ratio(self.gear);
             drive = torque * ratio * car.final_drive * car.drivetrain_efficiency / car.wheel_radius / 2.0;
@@ -263,11 +265,11 @@ mod tests {
     }
 
     #[test]
-    fn brake_cuts_drive_and_splits_front_rear() {
+    fn brake_and_throttle_act_together_and_brakes_split_front_rear() {
         let c = CarSpec::default();
         let mut d = Drivetrain::default();
         let w = d.update(&c, 20.0, 1.0, 1.0, None, 0.02);
-        assert_eq!(w.drive_force_per_rear_wheel, 0.0);
+        assert!(w.drive_force_per_rear_wheel > 0.0);
         assert!((2.0 * (w.brake_force_front + w.brake_force_rear) - c.max_brake_force).abs() < 1e-6);
         assert!(w.brake_force_front > w.brake_force_rear);
     }

@@ -83,6 +83,11 @@ impl EnvConfig {
         }
     }
 
+    /// Replaces the expert (its speed plan is recomputed for the track).
+    pub fn set_expert(&mut self, params: ExpertParams) {
+        self.expert = Arc::new(ExpertPlan::new(&self.track, params));
+    }
+
     /// Checks the numbers a user may set.
     pub fn validate(&self) -> Result<()> {
         if self.substeps == 0 || self.substeps > 100 {
@@ -216,6 +221,12 @@ impl Env {
     /// Advances one control step with `action` = (steer, throttle, brake), each clipped to
     /// its range ([-1, 1], [0, 1], [0, 1]). Non-finite values must be rejected by the caller.
     pub fn step(&mut self, action: [f32; 3]) -> StepOutcome {
+        self.step_with_gear(action, None)
+    }
+
+    /// [`Env::step`] with the gear chosen by the driver (-1 reverse, 0 neutral, 1..=6) instead
+    /// of the automatic gearbox, as SCR clients do.
+    pub fn step_with_gear(&mut self, action: [f32; 3], gear: Option<i32>) -> StepOutcome {
         let cfg = self.cfg.clone();
         let car = &cfg.car;
         let steer = (action[0] as f64).clamp(-1.0, 1.0);
@@ -226,7 +237,7 @@ impl Env {
         let mut wall_contact = false;
         for _ in 0..cfg.substeps {
             let vx = self.world.chassis().local_velocity().x as f64;
-            let demand = self.drivetrain.update(car, vx / car.wheel_radius, throttle, brake, None, dt);
+            let demand = self.drivetrain.update(car, vx / car.wheel_radius, throttle, brake, gear, dt);
             let controls = WheelControls {
                 steer_angle: steer * car.steer_lock,
                 drive_force_per_rear_wheel: demand.drive_force_per_rear_wheel,

@@ -57,6 +57,14 @@ impl Default for ExpertParams {
     }
 }
 
+impl ExpertParams {
+    /// The same driver at `scale` times the speed: curve speeds (sqrt of the lateral
+    /// acceleration) and the top speed scale by `scale`.
+    pub fn scaled(self, scale: f64) -> Self {
+        ExpertParams { lateral_accel: self.lateral_accel * scale * scale, max_speed: self.max_speed * scale, ..self }
+    }
+}
+
 /// The expert's speed plan for one track.
 #[derive(Clone, Debug)]
 pub struct ExpertPlan {

@@ -237,8 +237,13 @@ impl CarWorld {
         for (i, wheel) in self.vehicle.wheels_mut().iter_mut().enumerate() {
             let front = i < 2;
             wheel.steering = if front { c.steer_angle as f32 } else { 0.0 };
-            wheel.engine_force = if front { 0.0 } else { c.drive_force_per_rear_wheel as f32 };
             let mut brake = if front { c.brake_force_front } else { c.brake_force_rear };
+            // rapier's controller ignores a wheel's brake while it has an engine force, so a
+            // driven wheel gets the difference: drive minus brake, or the brake's excess.
+            let mut drive = if front { 0.0 } else { c.drive_force_per_rear_wheel };
+            let net = drive - brake;
+            (drive, brake) = if net > 0.0 { (net, 0.0) } else { (0.0, -net) };
+            wheel.engine_force = drive as f32;
             // Anti-lock: no wheel brakes harder than its grip (friction coefficient times its
             // load), so a braking wheel keeps most of its side grip and the car stays stable.
             brake = brake.min(c.grip[i] * wheel.wheel_suspension_force as f64);

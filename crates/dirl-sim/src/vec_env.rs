@@ -136,7 +136,20 @@ impl VecEnv {
 
     /// Steps every car with its row of `actions` (steer, throttle, brake).
     pub fn step(&mut self, actions: &[f32], out: StepOutputs<'_>) -> Result<()> {
+        self.step_with_gears(actions, None, out)
+    }
+
+    /// [`VecEnv::step`] with each car's gear chosen by its driver (-1..=6; `None`: automatic).
+    pub fn step_with_gears(&mut self, actions: &[f32], gears: Option<&[i32]>, out: StepOutputs<'_>) -> Result<()> {
         self.check_actions(actions)?;
+        if let Some(g) = gears {
+            if g.len() != self.envs.len() {
+                return Err(SimError::invalid(format!("gears must hold {} values, got {}", self.envs.len(), g.len())));
+            }
+            if let Some(bad) = g.iter().find(|&&x| !(-1..=6).contains(&x)) {
+                return Err(SimError::invalid(format!("gear must be in -1..=6, got {bad}")));
+            }
+        }
         let StepOutputs { sensors, rewards, terminated, truncated, infos } = out;
         let pending = &mut self.pending_reset;
         self.pool.install(|| {
@@ -149,13 +162,14 @@ impl VecEnv {
                 .zip(terminated.par_iter_mut())
                 .zip(truncated.par_iter_mut())
                 .zip(infos.par_iter_mut())
-                .for_each(|(((((((env, pending), a), sens), r), term), trunc), info)| {
+                .enumerate()
+                .for_each(|(i, (((((((env, pending), a), sens), r), term), trunc), info))| {
                     let outcome = if *pending {
                         env.reset(None);
                         *pending = false;
                         StepOutcome::default()
                     } else {
-                        let o = env.step([a[0], a[1], a[2]]);
+                        let o = env.step_with_gear([a[0], a[1], a[2]], gears.map(|g| g[i]));
                         *pending = o.terminated || o.truncated;
                         o
                     };

@@ -1,0 +1,436 @@
+"""DDPG, DIRL and AMDDPG on the dirl simulator, from images, with transitions in the Rust
+`ReplayRing`.
+
+Algorithms (`algo`):
+- `dirl`: the IL checkpoint's `PerceptionNet` is the encoder (frozen by default, or fine-tuned
+  at `encoder_lr`); the actor has `ActionNet`'s structure and starts from its weights; the
+  critic Q(features, action) starts random. Optionally `critic_warmup_steps` updates of the
+  critic alone before the actor learns.
+- `ddpg-features`: the same frozen IL encoder, a randomly initialised actor (isolates the value
+  of the actor initialisation).
+- `ddpg`: the paper's "traditional DDPG": the same networks from random initialisation, trained
+  end to end from images (the actor and the critic each have a PerceptionNet; the ring stores
+  images).
+- `amddpg`: aggregated multi-DDPG (Aggregated Multi-deep Deterministic Policy Gradient for
+  Self-driving Policy, IOV 2018; Wu and Li 2020, Deep Ensemble Reinforcement Learning with
+  Multiple DDPG): K sub-policies, each an actor-critic pair with its own targets and its own
+  share of the cars, all trained from one centralised replay; the aggregated policy's action is
+  the mean of the sub-policies' actions. Here the sub-policies act on the frozen IL encoder's
+  features with random actors (like `ddpg-features`), so that it differs from DIRL only in the
+  actor initialisation and the aggregation.
+
+Targets: y = r + gamma (1 - terminated) Q'(s', mu'(s')): terminations do not bootstrap,
+truncations (time limits) do, from their true final observation (the ring keeps it).
+
+Exploration: an Ornstein-Uhlenbeck process per car and action dimension,
+dx = theta (mu - x) dt + sigma sqrt(dt) N(0, 1) with dt = 0.02 s (steer theta 0.6 mu 0 sigma
+0.3; throttle 1.0, 0.5, 0.1; brake 1.0, -0.1, 0.05), added to the actor's action scaled by a
+factor that falls linearly from `noise_start` to `noise_end` over `noise_decay_steps` steps.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import nn
+
+import dirl
+from dirl.nets import ActionNet, Critic, ILNet, NetConfig, PerceptionNet, pick_device
+
+ALGOS = ("dirl", "ddpg-features", "ddpg", "amddpg")
+Progress = Callable[[str, dict], None]
+
+
+def _quiet(stage: str, stats: dict) -> None:
+    pass
+
+
+@dataclass
+class DDPGConfig:
+    """DDPG hyperparameters (defaults from the DDPG-on-TORCS literature where it has them)."""
+
+    algo: str = "dirl"
+    gamma: float = 0.99
+    tau: float = 0.001
+    """Soft target update rate."""
+    actor_lr: float = 1e-4
+    critic_lr: float = 1e-3
+    encoder_lr: float = 0.0
+    """0: the IL encoder stays frozen; > 0: it is fine-tuned at this rate (dirl only)."""
+    batch_size: int = 32
+    buffer_size: int = 100_000
+    num_envs: int = 4
+    total_steps: int = 20_000
+    """Environment steps summed over cars."""
+    episodes: int = 0
+    """Stop after this many finished episodes (0: no limit)."""
+    warmup_steps: int = 500
+    """Environment steps collected before the first update."""
+    updates_per_step: float = 1.0
+    """Gradient updates per environment step (per car)."""
+    critic_warmup_steps: int = 0
+    """Updates of the critic alone (actor frozen) before the actor learns."""
+    noise_start: float = 1.0
+    noise_end: float = 0.1
+    noise_decay_steps: int = 20_000
+    ou_theta: tuple[float, float, float] = (0.6, 1.0, 1.0)
+    ou_mu: tuple[float, float, float] = (0.0, 0.5, -0.1)
+    ou_sigma: tuple[float, float, float] = (0.3, 0.1, 0.05)
+    ou_dt: float = 0.02
+    amddpg_k: int = 3
+    critic_hidden: int = 256
+    max_episode_steps: int = 1500
+    """Episodes of the training cars are truncated after this many steps."""
+    reward: str = "eq7"
+    track: str = dirl.DEFAULT_TRACK
+    seed: int = 0
+    device: str = "auto"
+    threaded: bool = True
+    """Collect in a background thread while the learner updates (both cores busy); False:
+    alternate in one thread (reproducible)."""
+    image_size: tuple[int, int] = (64, 64)
+    random_start: bool = True
+    net: NetConfig = field(default_factory=NetConfig)
+
+
+class OUNoise:
+    """Ornstein-Uhlenbeck noise for `n` cars x 3 action dimensions, integrated exactly with the
+    Euler-Maruyama step dx = theta (mu - x) dt + sigma sqrt(dt) N(0, 1)."""
+
+    def __init__(self, n: int, theta, mu, sigma, dt: float, rng: np.random.Generator):
+        self.theta = np.asarray(theta, np.float64)
+        self.mu = np.asarray(mu, np.float64)
+        self.sigma = np.asarray(sigma, np.float64)
+        self.dt = dt
+        self.rng = rng
+        self.x = np.tile(self.mu, (n, 1))
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        if mask is None:
+            self.x[:] = self.mu
+        else:
+            self.x[mask] = self.mu
+
+    def sample(self) -> np.ndarray:
+        dw = self.rng.standard_normal(self.x.shape) * math.sqrt(self.dt)
+        self.x = self.x + self.theta * (self.mu - self.x) * self.dt + self.sigma * dw
+        return self.x.astype(np.float32)
+
+
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    with torch.no_grad():
+        for t, s in zip(target.parameters(), source.parameters()):
+            t.mul_(1.0 - tau).add_(s, alpha=tau)
+
+
+class ActorCritic(nn.Module):
+    """One DDPG agent on encoded observations: actor, critic and their targets. `encoder`
+    maps what the ring stores to features (identity for stored features)."""
+
+    def __init__(self, cfg: DDPGConfig, feature_dim: int, actor: ActionNet | None = None,
+                 actor_encoder: nn.Module | None = None, critic_encoder: nn.Module | None = None):
+        super().__init__()
+        self.actor = actor if actor is not None else ActionNet(cfg.net)
+        self.critic = Critic(feature_dim, 3, cfg.critic_hidden)
+        self.actor_encoder = actor_encoder or nn.Identity()
+        self.critic_encoder = critic_encoder or nn.Identity()
+        self.actor_target = copy.deepcopy(self.actor)
+        self.critic_target = copy.deepcopy(self.critic)
+        self.actor_encoder_target = copy.deepcopy(self.actor_encoder)
+        self.critic_encoder_target = copy.deepcopy(self.critic_encoder)
+        for m in (self.actor_target, self.critic_target, self.actor_encoder_target, self.critic_encoder_target):
+            m.requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(list(self.actor.parameters()) + list(self.actor_encoder.parameters()), lr=cfg.actor_lr)
+        self.critic_opt = torch.optim.Adam(list(self.critic.parameters()) + list(self.critic_encoder.parameters()), lr=cfg.critic_lr)
+        self.cfg = cfg
+        self.updates = 0
+
+    def act(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.actor(self.actor_encoder(obs))
+
+    def update(self, batch: dict[str, torch.Tensor], train_actor: bool = True) -> dict[str, float]:
+        cfg = self.cfg
+        obs, act, rew = batch["obs"], batch["actions"], batch["rewards"]
+        nxt, term = batch["next_obs"], batch["terminated"]
+        with torch.no_grad():
+            next_act = self.actor_target(self.actor_encoder_target(nxt))
+            q_next = self.critic_target(self.critic_encoder_target(nxt), next_act)
+            y = rew + cfg.gamma * (1.0 - term) * q_next
+        q = self.critic(self.critic_encoder(obs), act)
+        critic_loss = nn.functional.mse_loss(q, y)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+        out = {"critic_loss": critic_loss.item(), "q": q.mean().item()}
+        if train_actor:
+            feats_c = self.critic_encoder(obs).detach()
+            actor_loss = -self.critic(feats_c, self.act(obs)).mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor_opt.step()
+            out["actor_loss"] = actor_loss.item()
+            soft_update(self.actor_target, self.actor, cfg.tau)
+            soft_update(self.actor_encoder_target, self.actor_encoder, cfg.tau)
+        soft_update(self.critic_target, self.critic, cfg.tau)
+        soft_update(self.critic_encoder_target, self.critic_encoder, cfg.tau)
+        self.updates += 1
+        return out
+
+
+class Learner:
+    """The agents of one algorithm, the frozen encoder (if any) and what the ring stores."""
+
+    def __init__(self, cfg: DDPGConfig, il_net: ILNet | None, device: torch.device):
+        if cfg.algo not in ALGOS:
+            raise ValueError(f"unknown algo {cfg.algo!r}; expected one of {', '.join(ALGOS)}")
+        self.cfg = cfg
+        self.device = device
+        self.encoder: nn.Module | None = None
+        if cfg.algo in ("dirl", "ddpg-features", "amddpg"):
+            if il_net is None:
+                raise ValueError(f"algo {cfg.algo} needs an IL checkpoint (its perception network)")
+            self.encoder = copy.deepcopy(il_net.perception).to(device).eval()
+            self.encoder.requires_grad_(False)
+        fdim = cfg.net.feature_dim
+        if cfg.algo == "dirl":
+            actor = copy.deepcopy(il_net.action)
+            actor_encoder = None
+            if cfg.encoder_lr > 0:
+                # Fine-tune a copy of the encoder with the actor (the frozen one still feeds the
+                # critic and the ring).
+                actor_encoder = copy.deepcopy(il_net.perception)
+            self.agents = [ActorCritic(cfg, fdim, actor=actor, actor_encoder=actor_encoder)]
+            if actor_encoder is not None:
+                a = self.agents[0]
+                a.actor_opt = torch.optim.Adam([
+                    {"params": a.actor.parameters(), "lr": cfg.actor_lr},
+                    {"params": a.actor_encoder.parameters(), "lr": cfg.encoder_lr},
+                ])
+                self.encoder = None  # the ring stores images so the actor's encoder can learn
+                self.agents[0].critic_encoder = copy.deepcopy(il_net.perception)
+                self.agents[0].critic_encoder_target = copy.deepcopy(il_net.perception).requires_grad_(False)
+                self.agents[0].critic_opt = torch.optim.Adam(
+                    list(a.critic.parameters()) + list(a.critic_encoder.parameters()), lr=cfg.critic_lr)
+        elif cfg.algo == "ddpg-features":
+            self.agents = [ActorCritic(cfg, fdim)]
+        elif cfg.algo == "amddpg":
+            self.agents = [ActorCritic(cfg, fdim) for _ in range(cfg.amddpg_k)]
+        else:  # ddpg from pixels
+            self.agents = [ActorCritic(cfg, fdim, actor_encoder=PerceptionNet(cfg.net), critic_encoder=PerceptionNet(cfg.net))]
+        for a in self.agents:
+            a.to(device)
+        self.stores_images = self.encoder is None
+
+    @property
+    def obs_shape(self) -> tuple[int, ...]:
+        return (3, *self.cfg.image_size) if self.stores_images else (self.cfg.net.feature_dim,)
+
+    @torch.no_grad()
+    def encode(self, images: np.ndarray) -> np.ndarray:
+        """What the ring stores for `images`: the images, or the frozen encoder's features."""
+        if self.stores_images:
+            return images
+        x = torch.from_numpy(images).to(self.device)
+        return self.encoder(x).cpu().numpy().astype(np.float32)
+
+    @torch.no_grad()
+    def act(self, stored: np.ndarray, agent_of_env: np.ndarray | None = None) -> np.ndarray:
+        """Deterministic actions for stored observations: each car's own agent (training), or
+        the aggregate mean of all agents (agent_of_env None: evaluation)."""
+        x = torch.from_numpy(stored).to(self.device)
+        outs = torch.stack([a.act(x) for a in self.agents])  # (K, N, 3)
+        if agent_of_env is None or len(self.agents) == 1:
+            return outs.mean(0).cpu().numpy() if agent_of_env is None else outs[0].cpu().numpy()
+        idx = torch.from_numpy(agent_of_env).to(self.device)
+        return outs[idx, torch.arange(x.shape[0], device=self.device)].cpu().numpy()
+
+    def policy(self) -> Callable[[dict], np.ndarray]:
+        """The aggregated deterministic policy on raw observations, for evaluation."""
+        return lambda obs: self.act(self.encode(obs["image"])).astype(np.float32)
+
+    def update(self, ring, updates_done: int) -> dict[str, float]:
+        out = {}
+        for k, agent in enumerate(self.agents):
+            b = ring.sample(self.cfg.batch_size)
+            batch = {
+                "obs": torch.from_numpy(b["obs"]).to(self.device),
+                "actions": torch.from_numpy(b["actions"]).to(self.device),
+                "rewards": torch.from_numpy(b["rewards"]).to(self.device),
+                "next_obs": torch.from_numpy(b["next_obs"]).to(self.device),
+                "terminated": torch.from_numpy(b["terminated"].astype(np.float32)).to(self.device),
+            }
+            stats = agent.update(batch, train_actor=updates_done >= self.cfg.critic_warmup_steps)
+            if k == 0:
+                out = stats
+        return out
+
+    def state_dict_all(self) -> dict:
+        return {f"agent{k}": {"module": a.state_dict(), "actor_opt": a.actor_opt.state_dict(),
+                              "critic_opt": a.critic_opt.state_dict(), "updates": a.updates}
+                for k, a in enumerate(self.agents)}
+
+    def load_state_dict_all(self, d: dict) -> None:
+        for k, a in enumerate(self.agents):
+            s = d[f"agent{k}"]
+            a.load_state_dict(s["module"])
+            a.actor_opt.load_state_dict(s["actor_opt"])
+            a.critic_opt.load_state_dict(s["critic_opt"])
+            a.updates = int(s["updates"])
+
+
+def noise_scale(cfg: DDPGConfig, step: int) -> float:
+    frac = min(1.0, step / max(1, cfg.noise_decay_steps))
+    return cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
+
+
+class Collector:
+    """Steps the training cars with the learner's actions plus OU noise and feeds the ring.
+    Keeps per-episode statistics. Thread-safe enough for one collector thread and one learner:
+    the learner only reads counters and appends nothing here."""
+
+    def __init__(self, cfg: DDPGConfig, learner: Learner, ring, rng: np.random.Generator):
+        self.cfg = cfg
+        self.learner = learner
+        self.ring = ring
+        self.env = dirl.VecEnv(cfg.track, num_envs=cfg.num_envs, seed=cfg.seed, reward=cfg.reward,
+                               max_steps=cfg.max_episode_steps, random_start=cfg.random_start,
+                               image=True, image_size=cfg.image_size)
+        obs, _ = self.env.reset(seed=cfg.seed)
+        self.stored = learner.encode(obs["image"])
+        self.noise = OUNoise(cfg.num_envs, cfg.ou_theta, cfg.ou_mu, cfg.ou_sigma, cfg.ou_dt, rng)
+        self.agent_of_env = np.arange(cfg.num_envs) % len(learner.agents)
+        self.ended = np.zeros(cfg.num_envs, bool)
+        self.steps = 0
+        self.ep_return = np.zeros(cfg.num_envs)
+        self.ep_len = np.zeros(cfg.num_envs, int)
+        self.ep_speed = np.zeros(cfg.num_envs)
+        self.episodes: list[dict] = []
+        self.actor_lock = threading.Lock()
+        self.step_lock = threading.Lock()
+        self.i_speed = self.env.sensor_names.index("speedX")
+
+    def step(self) -> None:
+        with self.step_lock:
+            self._step()
+
+    def _step(self) -> None:
+        cfg = self.cfg
+        with self.actor_lock:
+            a = self.learner.act(self.stored, self.agent_of_env)
+        a = a + noise_scale(cfg, self.steps) * self.noise.sample()
+        a = np.clip(a, dirl.envs.ACTION_LOW, dirl.envs.ACTION_HIGH).astype(np.float32)
+        obs, r, term, trunc, info = self.env.step(a)
+        with self.actor_lock:
+            nxt = self.learner.encode(obs["image"])
+        keep = ~self.ended  # the step after an episode end is the reset step: not a transition
+        if keep.any():
+            self.ring.add_batch(self.stored[keep], a[keep], r[keep], term[keep], trunc[keep], nxt[keep])
+        self.steps += int(keep.sum())
+        self.ep_return[keep] += r[keep]
+        self.ep_len[keep] += 1
+        self.ep_speed[keep] += obs["sensors"][keep, self.i_speed]
+        done = (term | trunc) & keep
+        for i in np.flatnonzero(done):
+            self.episodes.append({
+                "episode": len(self.episodes), "env_steps": self.steps, "return": float(self.ep_return[i]),
+                "length": int(self.ep_len[i]), "distance_m": float(info["dist_raced"][i]),
+                "laps": int(info["lap"][i]), "crashed": bool(info["crashed"][i]),
+                "off_track": bool(info["off_track"][i]), "truncated": bool(trunc[i]),
+                "mean_speed_kmh": float(self.ep_speed[i] / max(1, self.ep_len[i])),
+            })
+        self.ep_return[self.ended] = 0.0
+        self.ep_len[self.ended] = 0
+        self.ep_speed[self.ended] = 0.0
+        self.noise.reset(self.ended)
+        self.ended = term | trunc
+        self.stored = nxt
+
+
+def train_ddpg(cfg: DDPGConfig, il_net: ILNet | None, progress: Progress = _quiet,
+               on_update: Callable[[int, dict], None] | None = None,
+               should_stop: Callable[[], bool] = lambda: False,
+               resume: dict | None = None,
+               on_start: Callable[[Learner, Collector], None] | None = None) -> dict:
+    """Trains until `total_steps` env steps (or `episodes` episodes). Returns the learner,
+    the ring, per-episode and per-update logs and throughput."""
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    device = pick_device(cfg.device)
+    learner = Learner(cfg, il_net, device)
+    ring = resume["ring"] if resume else dirl.ReplayRing(
+        cfg.buffer_size, learner.obs_shape, np.uint8 if learner.stores_images else np.float32, seed=cfg.seed)
+    if resume:
+        learner.load_state_dict_all(resume["learner"])
+    col = Collector(cfg, learner, ring, rng)
+    if resume:
+        col.steps = int(resume["env_steps"])
+        col.episodes = list(resume["episodes"])
+    if on_start is not None:
+        on_start(learner, col)
+    updates_log: list[dict] = []
+    updates = sum(a.updates for a in learner.agents) // len(learner.agents)
+    t0 = time.perf_counter()
+    steps0 = col.steps
+    stop = threading.Event()
+    error: list[BaseException] = []
+
+    def done() -> bool:
+        return (col.steps >= cfg.total_steps or (cfg.episodes and len(col.episodes) >= cfg.episodes)
+                or should_stop())
+
+    def collect_loop():
+        try:
+            while not stop.is_set() and not done():
+                # Stay at most a little ahead of the learner's update ratio.
+                want = (col.steps - cfg.warmup_steps) * cfg.updates_per_step
+                if col.steps > cfg.warmup_steps and updates < want - 4 * cfg.num_envs * max(1.0, cfg.updates_per_step):
+                    time.sleep(0.001)
+                    continue
+                col.step()
+        except BaseException as e:  # surfaced in the learner thread
+            error.append(e)
+            stop.set()
+
+    thread = None
+    if cfg.threaded:
+        thread = threading.Thread(target=collect_loop, name="dirl-collector", daemon=True)
+        thread.start()
+    last_report = 0.0
+    while not done() and not stop.is_set():
+        if not cfg.threaded:
+            col.step()
+        ready = col.steps >= cfg.warmup_steps and len(ring) >= cfg.batch_size
+        want = (col.steps - cfg.warmup_steps) * cfg.updates_per_step
+        if ready and updates < want:
+            with col.actor_lock:  # the collector never acts with half-updated weights
+                stats = learner.update(ring, updates)
+            updates += 1
+            if updates % 50 == 0:
+                row = {"update": updates, "env_steps": col.steps, **stats}
+                updates_log.append(row)
+                if on_update:
+                    on_update(updates, row)
+        elif cfg.threaded:
+            time.sleep(0.0005)
+        now = time.perf_counter()
+        if now - last_report > 0.5:
+            last_report = now
+            recent = [e["return"] for e in col.episodes[-10:]]
+            progress("ddpg", {"env_steps": col.steps, "of": cfg.total_steps, "episodes": len(col.episodes),
+                              "recent_return": float(np.mean(recent)) if recent else float("nan"),
+                              "sps": (col.steps - steps0) / max(1e-9, now - t0), "updates": updates})
+    stop.set()
+    if thread is not None:
+        thread.join()
+    if error:
+        raise error[0]
+    wall = time.perf_counter() - t0
+    return {"learner": learner, "ring": ring, "episodes": col.episodes, "updates": updates_log,
+            "env_steps": col.steps, "wall_s": wall, "env_steps_per_s": (col.steps - steps0) / max(wall, 1e-9),
+            "num_updates": updates}

@@ -1,0 +1,281 @@
+"""Imitation learning from images: expert demonstrations, the nine-layer CNN trained with MSE,
+DAgger, and the evaluation of a driving policy.
+
+DAgger (Ross et al. 2011), as run here: round 0 lets the expert drive (beta = 1) and records
+`labels` (image, expert action) pairs; each later round k lets the current network drive,
+except that on each step each car executes the expert's action with probability
+`beta_k = beta0 * beta_decay ** k`; the expert labels every state visited; the new pairs join
+all earlier ones and the network is retrained on the aggregate (warm-started). Episodes start
+at random points of the track, optionally perturbed (offset and angled), so the data covers
+recoveries.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import nn
+
+import dirl
+from dirl.nets import ILNet, NetConfig, pick_device
+from dirl.storage import load_checkpoint, load_dataset, save_checkpoint, save_dataset
+
+Progress = Callable[[str, dict], None]
+
+
+def _quiet(stage: str, stats: dict) -> None:
+    pass
+
+
+@dataclass
+class ILConfig:
+    """Imitation learning settings (every field has a CLI flag in `dirl.train`)."""
+
+    track: str = dirl.DEFAULT_TRACK
+    seed: int = 0
+    labels: int = 3000
+    """(image, action) pairs collected per round; round 0 is the expert's demonstrations."""
+    dagger_rounds: int = 3
+    """DAgger rounds after round 0 (0 = plain behavioural cloning)."""
+    beta0: float = 0.5
+    """Probability that the expert's action is executed in round 1."""
+    beta_decay: float = 0.5
+    """beta_k = beta0 * beta_decay ** (k - 1) for rounds k >= 1; round 0 has beta = 1."""
+    num_envs: int = 16
+    """Cars collecting in parallel."""
+    random_start: bool = True
+    perturb: float = 0.3
+    """Random start perturbation in [0, 1] (offset and heading error)."""
+    epochs: int = 8
+    """Passes over the aggregated data after each round."""
+    batch_size: int = 64
+    lr: float = 1e-3
+    device: str = "auto"
+    image_size: tuple[int, int] = (64, 64)
+    eval_steps: int = 6000
+    """Longest evaluation drive (control steps of 20 ms)."""
+    reward: str = "eq7"
+    """Reward reported by the evaluation (return over the first 300 steps)."""
+    expert_speed: float = 0.85
+    """The demonstrator drives at this fraction of the expert's full speed (more margin for a
+    learner that imitates it imperfectly)."""
+    net: NetConfig = field(default_factory=NetConfig)
+
+
+def beta_for_round(cfg: ILConfig, k: int) -> float:
+    return 1.0 if k == 0 else cfg.beta0 * cfg.beta_decay ** (k - 1)
+
+
+def make_collect_env(cfg: ILConfig, seed: int) -> dirl.VecEnv:
+    return dirl.VecEnv(
+        cfg.track, num_envs=cfg.num_envs, seed=seed, reward=cfg.reward, max_steps=3000,
+        random_start=cfg.random_start, perturb=cfg.perturb, image=True, image_size=cfg.image_size,
+        expert_speed=cfg.expert_speed,
+    )
+
+
+@torch.no_grad()
+def policy_actions(net: ILNet, images: np.ndarray, device: torch.device) -> np.ndarray:
+    x = torch.from_numpy(images).to(device)
+    return net(x).cpu().numpy().astype(np.float32)
+
+
+def collect(env: dirl.VecEnv, labels: int, beta: float, net: ILNet | None, device: torch.device,
+            rng: np.random.Generator, progress: Progress = _quiet) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Drives `env` with the beta-mixture of expert and `net` until `labels` states are
+    labelled by the expert. Returns (images uint8 (M, 3, H, W), expert actions (M, 3), stats)."""
+    n = env.num_envs
+    steps = math.ceil(labels / n)
+    obs, _ = env.observe()
+    images, actions = [], []
+    expert_steps = 0
+    failures = 0
+    t0 = time.perf_counter()
+    for i in range(steps):
+        label = env.expert_actions()
+        images.append(obs["image"])
+        actions.append(label)
+        if net is None or beta >= 1.0:
+            executed = label
+            expert_steps += n
+        else:
+            learner = policy_actions(net, obs["image"], device)
+            use_expert = rng.random(n) < beta
+            expert_steps += int(use_expert.sum())
+            executed = np.where(use_expert[:, None], label, learner).astype(np.float32)
+        obs, _, term, trunc, _ = env.step(executed)
+        failures += int(term.sum())
+        if i % 20 == 0:
+            progress("collect", {"labels": (i + 1) * n, "of": steps * n})
+    imgs = np.concatenate(images)[:labels]
+    acts = np.concatenate(actions)[:labels]
+    stats = {"labels": len(acts), "expert_share": expert_steps / (steps * n), "failures": failures,
+             "collect_s": time.perf_counter() - t0}
+    return imgs, acts, stats
+
+
+def train(net: ILNet, images: np.ndarray, actions: np.ndarray, cfg: ILConfig, device: torch.device,
+          rng: np.random.Generator, progress: Progress = _quiet) -> list[float]:
+    """Fits `net` to (images, actions) with MSE for `cfg.epochs` epochs; returns epoch losses."""
+    net.train()
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
+    loss_fn = nn.MSELoss()
+    x_all = torch.from_numpy(images)
+    y_all = torch.from_numpy(actions)
+    losses = []
+    m = len(images)
+    for epoch in range(cfg.epochs):
+        perm = rng.permutation(m)
+        total = 0.0
+        for j in range(0, m, cfg.batch_size):
+            idx = torch.from_numpy(perm[j:j + cfg.batch_size])
+            x = x_all[idx].to(device)
+            y = y_all[idx].to(device)
+            loss = loss_fn(net(x), y)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total += loss.item() * len(idx)
+        losses.append(total / m)
+        progress("train", {"epoch": epoch + 1, "of": cfg.epochs, "loss": losses[-1]})
+    net.eval()
+    return losses
+
+
+def evaluate_policy(act: Callable[[dict], np.ndarray], track: str | dirl.Track, reward: str = "eq7",
+                    max_steps: int = 6000, seed: int = 0, image_size=(64, 64), laps: int = 1,
+                    progress: Progress = _quiet) -> dict:
+    """Drives one car from the start line with `act(obs) -> (1, 3) actions` until it fails,
+    completes `laps` laps or reaches `max_steps`. Returns distance before failure (m), laps,
+    lap time (s), average speed (km/h), return over the first 300 steps, mean |trackPos|,
+    failure reason and the trajectory (x, y, speed km/h, trackPos, d1) every step."""
+    env = dirl.VecEnv(track, num_envs=1, seed=seed, reward=reward, max_steps=max_steps + 1,
+                      image=True, image_size=image_size)
+    obs, _ = env.reset(seed=seed)
+    names = env.sensor_names
+    i_pos, i_v, i_d1 = names.index("trackPos"), names.index("speedX"), names.index("d1")
+    traj = []
+    ret300 = 0.0
+    total_return = 0.0
+    failure = "none"
+    info = None
+    lap_time = 0.0
+    steps = 0
+    for steps in range(1, max_steps + 1):
+        a = act(obs)
+        obs, r, term, trunc, info = env.step(a)
+        s = obs["sensors"][0]
+        x, y = env.car_poses()[0, :2]
+        traj.append((x, y, s[i_v], s[i_pos], s[i_d1]))
+        total_return += float(r[0])
+        if steps <= 300:
+            ret300 += float(r[0])
+        if info["lap"][0] >= 1 and lap_time == 0.0:
+            lap_time = float(info["lap_time"][0])
+        if term[0]:
+            failure = "crashed" if info["crashed"][0] else "off_track" if info["off_track"][0] else "backwards"
+            break
+        if info["lap"][0] >= laps:
+            break
+        if steps % 200 == 0:
+            progress("evaluate", {"steps": steps, "dist": float(info["dist_raced"][0])})
+    traj = np.array(traj, dtype=np.float32)
+    dist = float(info["dist_raced"][0]) if info is not None else 0.0
+    return {
+        "distance_m": dist,
+        "laps": int(info["lap"][0]) if info is not None else 0,
+        "lap_time_s": lap_time,
+        "avg_speed_kmh": dist / (steps * 0.02) * 3.6 if steps else 0.0,
+        "return_300": ret300,
+        "return": total_return,
+        "steps": steps,
+        "mean_abs_trackpos": float(np.mean(np.abs(traj[:, 3]))) if len(traj) else 0.0,
+        "failure": failure,
+        "trajectory": traj,
+    }
+
+
+def net_policy(net: ILNet, device: torch.device) -> Callable[[dict], np.ndarray]:
+    net.eval()
+    return lambda obs: policy_actions(net, obs["image"], device)
+
+
+def run_dagger(cfg: ILConfig, out_dir: Path | None = None, progress: Progress = _quiet) -> dict:
+    """Round 0 (expert demonstrations, behavioural cloning) then `dagger_rounds` DAgger rounds.
+    Returns the trained net, the aggregated dataset and a log row per round."""
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    device = pick_device(cfg.device)
+    net = ILNet(cfg.net).to(device)
+    env = make_collect_env(cfg, cfg.seed)
+    env.reset(seed=cfg.seed)
+    images = np.zeros((0, 3, *cfg.image_size), np.uint8)
+    actions = np.zeros((0, 3), np.float32)
+    rounds = []
+    for k in range(cfg.dagger_rounds + 1):
+        beta = beta_for_round(cfg, k)
+        progress("round", {"round": k, "beta": beta})
+        imgs, acts, cstats = collect(env, cfg.labels, beta, None if k == 0 else net, device, rng, progress)
+        images = np.concatenate([images, imgs])
+        actions = np.concatenate([actions, acts])
+        t0 = time.perf_counter()
+        losses = train(net, images, actions, cfg, device, rng, progress)
+        train_s = time.perf_counter() - t0
+        ev = evaluate_policy(net_policy(net, device), cfg.track, cfg.reward, cfg.eval_steps, cfg.seed,
+                             cfg.image_size, progress=progress)
+        cstats["new_labels"] = cstats.pop("labels")
+        row = {"round": k, "beta": beta, "labels": len(actions), **cstats, "train_s": train_s,
+               "loss": losses[-1], **{f"eval_{k2}": v for k2, v in ev.items() if k2 != "trajectory"}}
+        rounds.append(row)
+        progress("round_done", row)
+    result = {"net": net, "images": images, "actions": actions, "rounds": rounds, "device": str(device)}
+    if out_dir is not None:
+        save_il(out_dir, cfg, net, images, actions, rounds)
+    return result
+
+
+def save_il(out_dir: Path, cfg: ILConfig, net: ILNet, images: np.ndarray, actions: np.ndarray,
+            rounds: list[dict]) -> None:
+    out_dir = Path(out_dir)
+    meta = {"track": cfg.track, "seed": cfg.seed, "count": int(len(actions)),
+            "image_size": list(cfg.image_size), "format": "dirl-il-dataset-1",
+            "arrays": {"images": "uint8 (M, 3, H, W)", "actions": "float32 (M, 3) steer, throttle, brake"}}
+    save_dataset(out_dir / "dataset.npz", {"images": images, "actions": actions}, meta)
+    save_il_checkpoint(out_dir / "il.pt", net, cfg, rounds)
+
+
+def save_il_checkpoint(path: Path, net: ILNet, cfg: ILConfig, rounds: list[dict]) -> None:
+    """Both parts of the IL net and their configuration (the DDPG stage loads them)."""
+    clean_rounds = [{k: (float(v) if isinstance(v, (np.floating, float)) else v) for k, v in r.items()} for r in rounds]
+    cfg_d = asdict(cfg)
+    cfg_d["net"] = cfg.net.to_dict()
+    cfg_d["image_size"] = list(cfg.image_size)
+    save_checkpoint(path, {
+        "format": "dirl-il-checkpoint-1",
+        "net_config": cfg.net.to_dict(),
+        "perception": net.perception.state_dict(),
+        "action": net.action.state_dict(),
+        "il_config": cfg_d,
+        "rounds": clean_rounds,
+    })
+
+
+def load_il_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> tuple[ILNet, dict]:
+    """Returns the IL net (perception + action parts) and the checkpoint's other contents."""
+    ck = load_checkpoint(path, map_location=device)
+    if ck.get("format") != "dirl-il-checkpoint-1":
+        raise ValueError(f"{path}: not a dirl IL checkpoint (format {ck.get('format')!r})")
+    net = ILNet(NetConfig.from_dict(ck["net_config"]))
+    net.perception.load_state_dict(ck["perception"])
+    net.action.load_state_dict(ck["action"])
+    return net.to(device).eval(), ck
+
+
+def load_il_dataset(path: str | Path) -> tuple[np.ndarray, np.ndarray, dict]:
+    arrays, meta = load_dataset(path)
+    return arrays["images"], arrays["actions"], meta

@@ -1,0 +1,141 @@
+"""The paper's networks: the nine-layer IL CNN (five convolutions and four fully connected
+layers, the shape of NVIDIA's PilotNet adapted to 64x64 input, three heads), its split into a
+perception network and an action network, and the DDPG critic.
+
+    ILNet(x) == ActionNet(PerceptionNet(x))            (exactly: the same modules)
+
+- `PerceptionNet`: conv 5x5/2 (24), 5x5/2 (36), 5x5/2 (48), 3x3/1 (64, pad 1), 3x3/1 (64, pad 1)
+  -> flatten (64 x 5 x 5) -> FC 1600-100 -> FC 100-`feature_dim` (50): the feature vector.
+  Input: raw uint8 images (N, 3, H, W); normalised inside (x / 255 - 0.5), so a checkpoint
+  works on what the environment returns.
+- `ActionNet`: FC `feature_dim`-10 -> heads: steer (tanh), throttle (sigmoid), brake (sigmoid).
+- `Critic`: Q(features, action) -> one value (a single Q-value is the correct DDPG critic; the
+  paper's "values of three actions" would be a different algorithm).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import nn
+
+# Load torch's compiler stack now: it brings triton, which carries its own LLVM. Imported after
+# a Mesa software renderer (llvmpipe/lavapipe, which load the system's LLVM) has started, the
+# two LLVMs clash and the import crashes the process (seen with torch 2.15 and Mesa 22.3). The
+# optimisers import it lazily, so without this line the first `Adam(...)` after an env with
+# images could crash.
+try:
+    import torch._dynamo  # noqa: F401
+except Exception:  # a torch without dynamo: nothing to protect against
+    pass
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Shapes of the IL network."""
+
+    image_size: tuple[int, int] = (64, 64)
+    feature_dim: int = 50
+    fc1: int = 100
+    fc3: int = 10
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["image_size"] = list(self.image_size)
+        return d
+
+    @staticmethod
+    def from_dict(d: dict) -> "NetConfig":
+        d = dict(d)
+        d["image_size"] = tuple(d["image_size"])
+        return NetConfig(**d)
+
+
+def _conv_out(n: int, k: int, s: int, p: int = 0) -> int:
+    return (n + 2 * p - k) // s + 1
+
+
+class PerceptionNet(nn.Module):
+    """Five convolutions and the first two fully connected layers of the IL net."""
+
+    def __init__(self, cfg: NetConfig = NetConfig()):
+        super().__init__()
+        self.cfg = cfg
+        self.convs = nn.Sequential(
+            nn.Conv2d(3, 24, 5, stride=2), nn.ELU(),
+            nn.Conv2d(24, 36, 5, stride=2), nn.ELU(),
+            nn.Conv2d(36, 48, 5, stride=2), nn.ELU(),
+            nn.Conv2d(48, 64, 3, stride=1, padding=1), nn.ELU(),
+            nn.Conv2d(64, 64, 3, stride=1, padding=1), nn.ELU(),
+        )
+        h, w = cfg.image_size
+        for k, s in ((5, 2), (5, 2), (5, 2)):
+            h, w = _conv_out(h, k, s), _conv_out(w, k, s)
+        if h < 1 or w < 1:
+            raise ValueError(f"image_size {cfg.image_size} is too small for the network")
+        self.fc = nn.Sequential(
+            nn.Flatten(),
+            nn.Linear(64 * h * w, cfg.fc1), nn.ELU(),
+            nn.Linear(cfg.fc1, cfg.feature_dim), nn.ELU(),
+        )
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        if images.dim() != 4 or images.shape[1] != 3:
+            raise ValueError(f"images must be (N, 3, H, W), got {tuple(images.shape)}")
+        x = images.float() / 255.0 - 0.5
+        return self.fc(self.convs(x))
+
+
+class ActionNet(nn.Module):
+    """The last fully connected layer and the three heads; the DDPG actor's structure."""
+
+    def __init__(self, cfg: NetConfig = NetConfig()):
+        super().__init__()
+        self.cfg = cfg
+        self.fc3 = nn.Sequential(nn.Linear(cfg.feature_dim, cfg.fc3), nn.ELU())
+        self.heads = nn.Linear(cfg.fc3, 3)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        z = self.heads(self.fc3(features))
+        return torch.cat([torch.tanh(z[:, :1]), torch.sigmoid(z[:, 1:])], dim=1)
+
+
+class ILNet(nn.Module):
+    """The nine-layer IL network: `action(perception(images))`."""
+
+    def __init__(self, cfg: NetConfig = NetConfig()):
+        super().__init__()
+        self.cfg = cfg
+        self.perception = PerceptionNet(cfg)
+        self.action = ActionNet(cfg)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        return self.action(self.perception(images))
+
+
+class Critic(nn.Module):
+    """Q(features, action): two hidden layers of `hidden` units."""
+
+    def __init__(self, feature_dim: int, action_dim: int = 3, hidden: int = 256):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Linear(feature_dim + action_dim, hidden), nn.ReLU(),
+            nn.Linear(hidden, hidden), nn.ReLU(),
+            nn.Linear(hidden, 1),
+        )
+
+    def forward(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([features, actions], dim=1)).squeeze(1)
+
+
+def pick_device(name: str = "auto") -> torch.device:
+    """`auto`: CUDA when present, else the CPU; or any torch device name."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(name)
+    except RuntimeError as e:
+        raise ValueError(f"unknown device {name!r}: {e}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device 'cuda' requested but CUDA is not available")
+    return dev

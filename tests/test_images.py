@@ -1,0 +1,60 @@
+"""Camera images through the Python API: shapes, content, determinism, options."""
+import numpy as np
+import pytest
+
+import dirl
+
+
+@pytest.mark.parametrize("n", [1, 64])
+def test_image_shapes_dtypes_and_content(n):
+    env = dirl.VecEnv("dirl-speedway", num_envs=n, seed=0, random_start=True)
+    obs, _ = env.reset(seed=0)
+    img = obs["image"]
+    assert img.shape == (n, 3, 64, 64) and img.dtype == np.uint8
+    # Sky (blue-ish) at the top centre, road (grey) just above the speed bar at the bottom centre.
+    top = img[:, :, 2, 32].astype(int)
+    assert (top[:, 2] > top[:, 0]).all(), "sky is not blue"
+    bottom = img[:, :, 58, 32].astype(int)
+    assert (np.abs(bottom[:, 0] - bottom[:, 2]) < 20).all() and (bottom.mean(1) > 40).all(), "road is not grey"
+    assert img.std() > 10
+
+
+def test_images_change_when_the_car_moves_and_the_speed_bar_fills():
+    env = dirl.VecEnv("dirl-technical", num_envs=1, seed=0)
+    obs0, _ = env.reset(seed=0)
+    for _ in range(100):
+        obs, *_ = env.step(env.expert_actions())
+    assert np.abs(obs["image"].astype(int) - obs0["image"]).mean() > 5
+    bar0 = (obs0["image"][0, 0, 63] == 255).sum()
+    bar = (obs["image"][0, 0, 63] == 255).sum()
+    speed = obs["sensors"][0, env.sensor_names.index("speedX")]
+    assert bar0 == 0 and bar == round(64 * min(1, speed / 300))
+
+
+def test_same_seed_same_images_whatever_the_thread_count():
+    def run(threads):
+        env = dirl.VecEnv("dirl-spirals", num_envs=6, seed=3, threads=threads, random_start=True)
+        env.reset(seed=3)
+        out = []
+        for _ in range(30):
+            obs, *_ = env.step(env.expert_actions())
+            out.append(obs["image"])
+        return np.stack(out)
+
+    np.testing.assert_array_equal(run(1), run(2))
+
+
+def test_image_options_and_errors():
+    env = dirl.VecEnv("dirl-speedway", num_envs=2, image_size=(48, 96), speed_bar=False)
+    obs, _ = env.reset()
+    assert obs["image"].shape == (2, 3, 48, 96) and env.image_size == (48, 96)
+    assert env.render_adapter
+    no_img = dirl.VecEnv("dirl-speedway", image=False)
+    assert "image" not in no_img.reset()[0] and no_img.image_size is None
+    with pytest.raises(ValueError, match="image_size"):
+        dirl.VecEnv("dirl-speedway", image_size=(2, 2))
+    with pytest.raises(RuntimeError, match="backend"):
+        dirl.VecEnv("dirl-speedway", render_backend="metal")
+    a = dirl.VecEnv("dirl-speedway", appearance_seed=1).reset()[0]["image"]
+    b = dirl.VecEnv("dirl-speedway", appearance_seed=2).reset()[0]["image"]
+    assert np.abs(a.astype(int) - b).mean() > 3

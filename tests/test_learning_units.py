@@ -1,0 +1,191 @@
+"""Learning components without the simulator: networks, the split, OU noise, the critic,
+checkpoints and datasets."""
+import copy
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from dirl.ddpg import ActorCritic, DDPGConfig, OUNoise, noise_scale, soft_update
+from dirl.nets import ActionNet, Critic, ILNet, NetConfig, PerceptionNet, pick_device
+from dirl.storage import CorruptFileError, load_checkpoint, load_dataset, save_checkpoint, save_dataset
+
+
+def test_il_net_has_nine_layers_and_three_bounded_heads():
+    net = ILNet()
+    convs = [m for m in net.modules() if isinstance(m, torch.nn.Conv2d)]
+    fcs = [m for m in net.modules() if isinstance(m, torch.nn.Linear)]
+    assert len(convs) == 5 and len(fcs) == 4
+    x = torch.randint(0, 256, (8, 3, 64, 64), dtype=torch.uint8)
+    y = net(x)
+    assert y.shape == (8, 3)
+    assert (y[:, 0].abs() <= 1).all() and ((y[:, 1:] >= 0) & (y[:, 1:] <= 1)).all()
+
+
+def test_perception_and_action_compose_to_the_il_net_exactly():
+    torch.manual_seed(0)
+    net = ILNet()
+    x = torch.randint(0, 256, (5, 3, 64, 64), dtype=torch.uint8)
+    perception = PerceptionNet(net.cfg)
+    action = ActionNet(net.cfg)
+    perception.load_state_dict(net.perception.state_dict())
+    action.load_state_dict(net.action.state_dict())
+    feats = perception(x)
+    assert feats.shape == (5, net.cfg.feature_dim)
+    assert torch.equal(action(feats), net(x))
+
+
+def test_bad_image_shapes_raise():
+    with pytest.raises(ValueError, match=r"\(N, 3, H, W\)"):
+        ILNet()(torch.zeros(2, 64, 64, 3, dtype=torch.uint8))
+    with pytest.raises(ValueError, match="too small"):
+        PerceptionNet(NetConfig(image_size=(16, 16)))
+
+
+def test_ou_noise_statistics_match_its_parameters():
+    rng = np.random.default_rng(0)
+    cfg = DDPGConfig()
+    n = 4000
+    ou = OUNoise(n, cfg.ou_theta, cfg.ou_mu, cfg.ou_sigma, cfg.ou_dt, rng)
+    for _ in range(2000):  # 40 s: many time constants for theta >= 0.6
+        x = ou.sample()
+    theta, mu, sigma = map(np.array, (cfg.ou_theta, cfg.ou_mu, cfg.ou_sigma))
+    np.testing.assert_allclose(x.mean(0), mu, atol=0.02)
+    np.testing.assert_allclose(x.std(0), sigma / np.sqrt(2 * theta), rtol=0.08)
+    # Autocorrelation over 1 s is exp(-theta).
+    prev = ou.x.copy()
+    for _ in range(50):
+        ou.sample()
+    corr = [np.corrcoef(prev[:, i], ou.x[:, i])[0, 1] for i in range(3)]
+    np.testing.assert_allclose(corr, np.exp(-theta), atol=0.06)
+
+
+def test_noise_scale_decays_linearly():
+    cfg = DDPGConfig(noise_start=1.0, noise_end=0.2, noise_decay_steps=100)
+    assert noise_scale(cfg, 0) == 1.0
+    assert abs(noise_scale(cfg, 50) - 0.6) < 1e-9
+    assert abs(noise_scale(cfg, 1000) - 0.2) < 1e-9
+
+
+def _batch(n=256, dim=50, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return {
+        "obs": torch.randn(n, dim, generator=g),
+        "actions": torch.rand(n, 3, generator=g),
+        "rewards": torch.randn(n, generator=g),
+        "next_obs": torch.randn(n, dim, generator=g),
+        "terminated": (torch.rand(n, generator=g) < 0.1).float(),
+    }
+
+
+def test_critic_loss_on_a_fixed_batch_falls():
+    torch.manual_seed(0)
+    cfg = DDPGConfig(tau=0.0)  # frozen targets: a fixed regression problem
+    agent = ActorCritic(cfg, 50)
+    b = _batch()
+    losses = [agent.update(b, train_actor=False)["critic_loss"] for _ in range(300)]
+    assert losses[-1] < 0.2 * losses[0], (losses[0], losses[-1])
+
+
+def test_one_update_changes_actor_and_critic_and_targets_follow_softly():
+    torch.manual_seed(0)
+    cfg = DDPGConfig(tau=0.01)
+    agent = ActorCritic(cfg, 50)
+    before = copy.deepcopy(agent.state_dict())
+    agent.update(_batch())
+    after = agent.state_dict()
+    for prefix in ("actor.", "critic.", "actor_target.", "critic_target."):
+        changed = [k for k in after if k.startswith(prefix) and not torch.equal(after[k], before[k])]
+        assert changed, f"{prefix} did not change"
+    # Targets moved by tau of the way, not all of it.
+    k = "critic.net.0.weight"
+    kt = "critic_target.net.0.weight"
+    assert not torch.equal(after[k], after[kt])
+
+
+def test_terminations_do_not_bootstrap_truncations_do():
+    """With Q' = 10 everywhere and reward 1, the critic learns 1 for terminated transitions and
+    1 + gamma * 10 for the others (truncations bootstrap: the ring marks them not terminated)."""
+    results = {}
+    for term in (1.0, 0.0):
+        torch.manual_seed(0)
+        agent = ActorCritic(DDPGConfig(gamma=0.9, tau=0.0, critic_lr=3e-3), 50)
+        with torch.no_grad():
+            for p in agent.critic_target.parameters():
+                p.zero_()
+            agent.critic_target.net[-1].bias.fill_(10.0)
+        b = _batch(64)
+        b["rewards"] = torch.ones(64)
+        b["terminated"] = torch.full((64,), term)
+        for _ in range(400):
+            out = agent.update(b, train_actor=False)
+        results[term] = out["q"]
+    assert results[1.0] == pytest.approx(1.0, abs=0.1)
+    assert results[0.0] == pytest.approx(1.0 + 0.9 * 10.0, abs=0.3)
+
+
+def test_soft_update_is_a_convex_combination():
+    a, b = torch.nn.Linear(2, 2), torch.nn.Linear(2, 2)
+    wa, wb = a.weight.clone(), b.weight.clone()
+    soft_update(a, b, 0.25)
+    assert torch.allclose(a.weight, 0.75 * wa + 0.25 * wb)
+
+
+def test_checkpoints_round_trip_and_detect_corruption(tmp_path):
+    net = ILNet()
+    p = tmp_path / "ck.pt"
+    save_checkpoint(p, {"perception": net.perception.state_dict(), "n": 3, "name": "x"})
+    ck = load_checkpoint(p)
+    assert ck["n"] == 3 and torch.equal(ck["perception"]["fc.1.weight"], net.perception.state_dict()["fc.1.weight"])
+    data = p.read_bytes()
+    p.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CorruptFileError, match="checksum"):
+        load_checkpoint(p)
+
+
+class Evil:
+    def __reduce__(self):
+        return (exec, ("import pathlib; pathlib.Path('PWNED').write_text('x')",))
+
+
+def test_a_crafted_pickle_in_a_checkpoint_is_refused(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    p = tmp_path / "evil.pt"
+    import io
+
+    buf = io.BytesIO()
+    torch.save({"payload": Evil()}, buf)
+    # A valid checksum: the attacker controls the whole file pair.
+    from dirl.storage import save_checked
+
+    save_checked(p, buf.getvalue())
+    with pytest.raises(CorruptFileError, match="refused"):
+        load_checkpoint(p)
+    assert not (tmp_path / "PWNED").exists()
+
+
+def test_datasets_round_trip_with_metadata_and_no_pickle(tmp_path):
+    imgs = np.random.default_rng(0).integers(0, 255, (10, 3, 64, 64), dtype=np.uint8)
+    acts = np.random.default_rng(1).random((10, 3), dtype=np.float32)
+    p = save_dataset(tmp_path / "d.npz", {"images": imgs, "actions": acts}, {"track": "t", "count": 10})
+    arrays, meta = load_dataset(p)
+    np.testing.assert_array_equal(arrays["images"], imgs)
+    assert meta == {"track": "t", "count": 10}
+    # An object array (which would need pickle) is refused even with a valid checksum.
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, images=np.array([Evil()], dtype=object), __meta__=np.frombuffer(b"{}", np.uint8))
+    from dirl.storage import save_checked
+
+    save_checked(tmp_path / "e.npz", buf.getvalue())
+    with pytest.raises(CorruptFileError):
+        load_dataset(tmp_path / "e.npz")
+
+
+def test_pick_device():
+    assert pick_device("cpu").type == "cpu"
+    assert pick_device("auto").type in ("cpu", "cuda")
+    with pytest.raises(ValueError):
+        pick_device("tpu9")

@@ -1,0 +1,158 @@
+"""The learning pipeline end to end on tiny budgets: every algorithm updates its weights,
+`dirl.train --quick` writes its run folder, `--resume` survives SIGKILL, and
+`dirl.experiments paper --quick` writes every plot and table."""
+from __future__ import annotations
+
+import copy
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import dirl
+from dirl.ddpg import ALGOS, DDPGConfig, Learner
+from dirl.nets import ILNet
+
+ENV = {**os.environ, "DIRL_RENDER_BACKEND": os.environ.get("DIRL_RENDER_BACKEND", "vulkan")}
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_one_update_of_each_algorithm_changes_its_weights(algo):
+    torch.manual_seed(0)
+    cfg = DDPGConfig(algo=algo, batch_size=8, amddpg_k=2)
+    learner = Learner(cfg, ILNet(), torch.device("cpu"))
+    ring = dirl.ReplayRing(64, learner.obs_shape, np.uint8 if learner.stores_images else np.float32, seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        if learner.stores_images:
+            obs = rng.integers(0, 255, (4, *learner.obs_shape), dtype=np.uint8)
+            nxt = rng.integers(0, 255, (4, *learner.obs_shape), dtype=np.uint8)
+        else:
+            obs = rng.standard_normal((4, *learner.obs_shape)).astype(np.float32)
+            nxt = rng.standard_normal((4, *learner.obs_shape)).astype(np.float32)
+        ring.add_batch(obs, rng.random((4, 3), dtype=np.float32), rng.standard_normal(4).astype(np.float32),
+                       np.zeros(4, bool), np.zeros(4, bool), nxt)
+    before = [copy.deepcopy(a.state_dict()) for a in learner.agents]
+    learner.update(ring, updates_done=0)
+    for a, b in zip(learner.agents, before):
+        after = a.state_dict()
+        for part in ("actor.", "critic."):
+            assert any(not torch.equal(after[k], b[k]) for k in after if k.startswith(part)), f"{algo}: {part} unchanged"
+
+
+def test_dirl_actor_starts_from_the_il_action_net():
+    il = ILNet()
+    learner = Learner(DDPGConfig(algo="dirl"), il, torch.device("cpu"))
+    x = torch.randint(0, 255, (3, 3, 64, 64), dtype=torch.uint8)
+    stored = learner.encode(x.numpy())
+    np.testing.assert_allclose(learner.act(stored), il(x).detach().numpy(), atol=1e-6)
+    rand = Learner(DDPGConfig(algo="ddpg-features"), il, torch.device("cpu"))
+    assert not np.allclose(rand.act(stored), il(x).detach().numpy(), atol=1e-3)
+
+
+def run_cli(args, timeout=600, **kw):
+    return subprocess.run([sys.executable, "-m", *args], env=ENV, capture_output=True, text=True, timeout=timeout, **kw)
+
+
+def test_train_quick_writes_a_complete_run_folder(tmp_path):
+    r = run_cli(["dirl.train", "--quick", "--out", str(tmp_path), "--no-progress"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    (run,) = list(tmp_path.iterdir())
+    for f in ("config.json", "report.md", "summary.json", "learning_curve.png", "return_300.png",
+              "trajectories.png", "speed_map.png", "il/il.pt", "il/dataset.npz", "il/dagger.csv",
+              "rl/latest.pt", "rl/best.pt", "rl/replay.bin", "rl/episodes.csv"):
+        assert (run / f).is_file(), f
+    summary = json.loads((run / "summary.json").read_text())
+    assert {r["policy"] for r in summary["evaluation"]} == {"il", "dirl"}
+    assert summary["rl"]["env_steps"] >= 600
+
+
+def test_train_help_documents_every_option():
+    r = run_cli(["dirl.train", "--help"])
+    assert r.returncode == 0
+    for opt in ("--algo", "--track", "--reward", "--seed", "--il-labels", "--dagger-rounds", "--episodes",
+                "--steps", "--num-envs", "--device", "--config", "--out", "--resume", "--il-checkpoint", "--quick"):
+        assert opt in r.stdout
+
+
+def test_bad_options_are_refused(tmp_path):
+    r = run_cli(["dirl.train", "--algo", "ppo", "--out", str(tmp_path)])
+    assert r.returncode != 0 and "--algo" in r.stderr
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('steps = 10\nbogus = 1\n')
+    r = run_cli(["dirl.train", "--config", str(cfg), "--out", str(tmp_path)])
+    assert r.returncode != 0 and "bogus" in r.stderr
+
+
+def test_resume_after_sigkill_continues_from_the_last_checkpoint(tmp_path):
+    args = ["dirl.train", "--quick", "--algo", "ddpg-features", "--steps", "4000", "--checkpoint-every-s", "1",
+            "--out", str(tmp_path), "--no-progress", "--no-threaded"]
+    p = subprocess.Popen([sys.executable, "-m", *args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 300
+    latest = None
+    while time.time() < deadline:
+        runs = list(tmp_path.iterdir())
+        if runs and (runs[0] / "rl" / "latest.pt").is_file():
+            latest = runs[0] / "rl" / "latest.pt"
+            time.sleep(1.5)
+            break
+        if p.poll() is not None:
+            break
+        time.sleep(0.2)
+    assert latest is not None, p.communicate()[1][-3000:]
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    from dirl.storage import load_checkpoint
+
+    steps_at_kill = load_checkpoint(latest)["env_steps"]
+    assert 0 < steps_at_kill < 4000
+    r = run_cli(["dirl.train", "--resume", str(latest.parent.parent), "--no-progress"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "resuming at" in r.stdout
+    summary = json.loads((latest.parent.parent / "summary.json").read_text())
+    assert summary["rl"]["env_steps"] >= 4000
+
+
+def test_ctrl_c_writes_a_checkpoint_and_exits_cleanly(tmp_path):
+    args = ["dirl.train", "--quick", "--algo", "ddpg-features", "--steps", "100000", "--out", str(tmp_path), "--no-progress"]
+    p = subprocess.Popen([sys.executable, "-m", *args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    runs = []
+    while time.time() < deadline and p.poll() is None:
+        runs = list(tmp_path.iterdir())
+        if runs and (runs[0] / "il" / "il.pt").is_file():
+            time.sleep(4)  # well into the RL stage
+            break
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err[-3000:]
+    assert "Traceback" not in err
+    assert "--resume" in out
+    assert (runs[0] / "rl" / "latest.pt").is_file()
+
+
+def test_experiments_paper_quick_writes_every_plot_and_table(tmp_path, shared_track):
+    g1 = shared_track("g-track-1")
+    r = run_cli(["dirl.experiments", "paper", "--quick", "--out", str(tmp_path), "--no-progress",
+                 "--tracks", f"{g1},dirl-technical,dirl-spirals"], timeout=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    md = (tmp_path / "experiment.md").read_text()
+    for claim in ("30-60 %", "half the training episodes", "completes every map", "smoother"):
+        assert claim in md
+    for png in ("learning_curves_g-track-1.png", "learning_curves_dirl-technical.png", "il_vs_dirl_return_300.png",
+                "trajectories_il_vs_dirl.png", "speed_map_dirl.png"):
+        assert (tmp_path / png).is_file(), png
+    rows = json.loads((tmp_path / "experiment.json").read_text())["rows"]
+    algos = {(r["track"], r["algorithm"]) for r in rows}
+    for t in ("g-track-1", "dirl-technical", "dirl-spirals"):
+        for a in ("il", "ddpg", "amddpg", "dirl"):
+            assert (t, a) in algos
+    assert ("g-track-1", "dirl-eq6") in algos and ("g-track-1", "dirl-eq6-limit50") in algos
