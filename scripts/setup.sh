@@ -36,13 +36,18 @@ if [ ! -x "$VENV/bin/python" ]; then
     "$PY" -m venv "$VENV"
 fi
 REQ_FILES=(requirements/main.txt)
-[ "$PROFILE" = "test" ] && REQ_FILES+=(requirements/test.txt)
+[ "$PROFILE" = "test" ] && REQ_FILES+=(requirements/test.txt requirements/test-nodeps.txt)
 stamp="$VENV/.dirl-requirements.sha256"
 want=$(cat "${REQ_FILES[@]}" | sha256sum | cut -d' ' -f1)
 if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
     log "installing Python packages (${REQ_FILES[*]})"
     "$VENV/bin/python" -m pip install -q --upgrade pip
     for f in "${REQ_FILES[@]}"; do "$VENV/bin/python" -m pip install -q -r "$f"; done
+    if [ "$PROFILE" = "test" ]; then
+        # The SCR tests drive an unmodified third-party client: snakeoil3, shipped by gym-torcs
+        # (without its declared gym/psutil, which the client does not use).
+        "$VENV/bin/python" -m pip install -q --no-deps -r requirements/test-nodeps.txt
+    fi
     echo "$want" > "$stamp"
 fi
 

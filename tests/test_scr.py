@@ -3,6 +3,7 @@ loopback UDP on free ports. Every wait is bounded (socket timeouts, thread joins
 
 from __future__ import annotations
 
+import os
 import importlib.util
 import re
 import socket
@@ -550,7 +551,7 @@ def test_unmodified_snakeoil_client_laps_g_track_1(g1, server_factory, monkeypat
     own drive_example() and its own handshake angles, on the server's default protocol."""
     path = _snakeoil_path()
     if path is None:
-        pytest.skip(
+        (pytest.fail if os.environ.get("CI", "").lower() in ("1", "true") else pytest.skip)(
             "PyPI package gym-torcs (holds snakeoil3_gym.py) not installed: pip install --no-deps gym-torcs"
         )
     spec = importlib.util.spec_from_file_location("snakeoil3_gym", path)

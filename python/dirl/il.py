@@ -40,14 +40,14 @@ class ILConfig:
     seed: int = 0
     labels: int = 3000
     """(image, action) pairs collected per round; round 0 is the expert's demonstrations."""
-    dagger_rounds: int = 3
+    dagger_rounds: int = 5
     """DAgger rounds after round 0 (0 = plain behavioural cloning)."""
     beta0: float = 0.5
     """Probability that the expert's action is executed in round 1."""
     beta_decay: float = 0.5
     """beta_k = beta0 * beta_decay ** (k - 1) for rounds k >= 1; round 0 has beta = 1."""
-    num_envs: int = 16
-    """Cars collecting in parallel."""
+    num_envs: int = 4
+    """Cars collecting in parallel (few cars, so each drives long stretches at speed)."""
     random_start: bool = True
     perturb: float = 0.3
     """Random start perturbation in [0, 1] (offset and heading error)."""

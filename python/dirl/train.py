@@ -38,7 +38,7 @@ class TrainConfig:
     reward: str = field(default="eq7", metadata={"help": "eq6, eq6-limit50 or eq7"})
     seed: int = field(default=0, metadata={"help": "seed of everything (envs, networks, sampling)"})
     il_labels: int = field(default=3000, metadata={"help": "expert labels per IL round"})
-    dagger_rounds: int = field(default=3, metadata={"help": "DAgger rounds after the demonstrations"})
+    dagger_rounds: int = field(default=5, metadata={"help": "DAgger rounds after the demonstrations"})
     il_epochs: int = field(default=8, metadata={"help": "training epochs over the aggregate after each IL round"})
     episodes: int = field(default=0, metadata={"help": "stop RL after this many training episodes (0: use --steps)"})
     steps: int = field(default=40_000, metadata={"help": "RL environment steps (summed over cars)"})
@@ -52,6 +52,8 @@ class TrainConfig:
     eval_steps: int = field(default=6000, metadata={"help": "longest test episode (steps of 20 ms)"})
     critic_warmup: int = field(default=0, metadata={"help": "critic-only updates before the actor learns (DIRL)"})
     encoder_lr: float = field(default=0.0, metadata={"help": "fine-tune the IL encoder at this rate (0: frozen)"})
+    noise: float = field(default=1.0, metadata={"help": "initial scale of the OU exploration noise (falls to a tenth over the run)"})
+    actor_lr: float = field(default=1e-4, metadata={"help": "actor learning rate"})
     threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
     checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
     quick: bool = field(default=False, metadata={"help": "the same code on tiny budgets (smoke tests)"})
@@ -218,7 +220,8 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     dcfg = DDPGConfig(algo=algo, track=cfg.track, reward=cfg.reward, seed=cfg.seed, device=cfg.device,
                       num_envs=cfg.num_envs, total_steps=cfg.steps if cfg.steps > 0 else 10**12,
                       episodes=cfg.episodes, critic_warmup_steps=cfg.critic_warmup, encoder_lr=cfg.encoder_lr,
-                      threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps))
+                      threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps),
+                      noise_start=cfg.noise, noise_end=0.1 * cfg.noise, actor_lr=cfg.actor_lr)
     if cfg.quick:
         dcfg = dataclasses.replace(dcfg, warmup_steps=100, buffer_size=5000, max_episode_steps=300)
     rl = run / "rl"

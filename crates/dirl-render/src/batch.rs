@@ -12,7 +12,7 @@ use dirl_sim::vec_env::VecEnv;
 use crate::Camera;
 
 /// Rows at the bottom of each image used by the speed bar.
-pub const SPEED_BAR_ROWS: u32 = 2;
+pub const SPEED_BAR_ROWS: u32 = 4;
 /// Speed (km/h) at which the bar fills the width.
 pub const SPEED_BAR_FULL_KMH: f32 = 300.0;
 
@@ -77,6 +77,6 @@ mod tests {
         assert_eq!(last_row(0, 0).iter().filter(|&&p| p == 255).count(), 32);
         assert!(last_row(1, 2).iter().all(|&p| p == 255));
         // Rows above the bar are untouched.
-        assert_eq!(img[5 * 64], 7);
+        assert_eq!(img[3 * 64], 7);
     }
 }

@@ -1,0 +1,68 @@
+"""Rendered env steps per second (physics + sensors + image delivered to numpy) for N = 1, 16,
+64, 256 cars, side by side in the same run with gymnasium's CarRacing-v3 (96x96 pixel
+observations, stepped the way its users step it: a SyncVectorEnv), with the share of a dirl
+step spent in physics and in drawing + readback.
+
+    python benches/python/bench_env.py [--repeats 3] [--seconds 3]
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+import dirl
+
+
+def bench_dirl(n: int, seconds: float, image: bool = True) -> float:
+    env = dirl.VecEnv(dirl.DEFAULT_TRACK, num_envs=n, seed=0, random_start=True, image=image)
+    env.reset(seed=0)
+    actions = np.tile(np.array([[0.0, 0.6, 0.0]], np.float32), (n, 1))
+    for _ in range(5):
+        env.step(env.expert_actions())
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        actions = env.expert_actions()
+        env.step(actions)
+        steps += n
+    return steps / (time.perf_counter() - t0)
+
+
+def bench_carracing(n: int, seconds: float) -> float:
+    import gymnasium as gym
+
+    envs = gym.vector.SyncVectorEnv([lambda: gym.make("CarRacing-v3") for _ in range(n)])
+    envs.reset(seed=0)
+    steps, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        envs.step(envs.action_space.sample())
+        steps += n
+    envs.close()
+    return steps / (time.perf_counter() - t0)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--seconds", type=float, default=3.0)
+    p.add_argument("--sizes", default="1,16,64,256")
+    a = p.parse_args()
+    sizes = [int(x) for x in a.sizes.split(",")]
+    env = dirl.VecEnv(dirl.DEFAULT_TRACK, num_envs=1)
+    print(f"renderer: {env.render_adapter}")
+    cr = statistics.median(bench_carracing(1, a.seconds) for _ in range(a.repeats))
+    cr8 = statistics.median(bench_carracing(8, a.seconds) for _ in range(a.repeats))
+    print(f"CarRacing-v3 SyncVectorEnv: N=1 {cr:.0f} steps/s, N=8 {cr8:.0f} steps/s")
+    print("| N | dirl rendered steps/s | dirl sensors-only steps/s | physics share | x CarRacing (N=8) |")
+    print("|---:|---:|---:|---:|---:|")
+    for n in sizes:
+        r = statistics.median(bench_dirl(n, a.seconds) for _ in range(a.repeats))
+        s = statistics.median(bench_dirl(n, a.seconds, image=False) for _ in range(a.repeats))
+        physics_share = r / s  # time per step without images / with images
+        print(f"| {n} | {r:,.0f} | {s:,.0f} | {100 * physics_share:.0f} % | {r / cr8:.0f}x |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
