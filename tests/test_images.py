@@ -58,3 +58,15 @@ def test_image_options_and_errors():
     a = dirl.VecEnv("dirl-speedway", appearance_seed=1).reset()[0]["image"]
     b = dirl.VecEnv("dirl-speedway", appearance_seed=2).reset()[0]["image"]
     assert np.abs(a.astype(int) - b).mean() > 3
+
+
+def test_view_tool_writes_gif_grid_and_map(tmp_path):
+    from PIL import Image
+
+    from dirl import view
+
+    out = tmp_path / "lap.gif"
+    view.main(["--track", "dirl-spirals", "--out", str(out), "--steps", "120", "--every", "10"])
+    gif = Image.open(out)
+    assert gif.n_frames == 12 and gif.size == (192, 192)
+    assert (tmp_path / "lap_grid.png").is_file() and (tmp_path / "lap_map.png").is_file()

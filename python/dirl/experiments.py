@@ -210,4 +210,8 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
+    import signal as _signal
+
+    # Ctrl-C must interrupt even when SIGINT started ignored (a background job of a shell).
+    _signal.signal(_signal.SIGINT, _signal.default_int_handler)
     main()

@@ -645,4 +645,7 @@ def _sigterm(*_):
 
 if __name__ == "__main__":
     signal.signal(signal.SIGTERM, _sigterm)
+    # Python leaves SIGINT ignored when it starts ignored (e.g. a background job of a
+    # non-interactive shell); Ctrl-C must stop the server whatever started it.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     raise SystemExit(main())

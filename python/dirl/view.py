@@ -1,0 +1,100 @@
+"""`python -m dirl.view`: the expert drives a lap and the camera's frames are recorded.
+
+    python -m dirl.view --track g-track-1 --out lap.gif [--grid frames.png] [--overhead map.png]
+
+Writes an animated GIF of what the car's camera sees (and an MP4 next to it when `ffmpeg` is
+installed), a PNG grid of frames, and an overhead view of the track with the driven path.
+"""
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+import dirl
+
+
+def record(track: str, steps: int, every: int, size: int, seed: int = 0):
+    env = dirl.VecEnv(track, num_envs=1, seed=seed, image_size=(size, size), max_steps=steps + 1)
+    obs, _ = env.reset(seed=seed)
+    frames, path = [], []
+    for i in range(steps):
+        obs, _, term, trunc, info = env.step(env.expert_actions())
+        path.append(env.car_poses()[0, :2].copy())
+        if i % every == 0:
+            frames.append(obs["image"][0].transpose(1, 2, 0).copy())
+        if term[0] or info["lap"][0] >= 1:
+            break
+    return frames, np.array(path), env.track
+
+
+def save_gif(frames, path: Path, scale: int, fps: int) -> None:
+    from PIL import Image
+
+    imgs = [Image.fromarray(f).resize((f.shape[1] * scale, f.shape[0] * scale), Image.NEAREST) for f in frames]
+    imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0)
+
+
+def save_mp4(frames, path: Path, scale: int, fps: int) -> bool:
+    ffmpeg = shutil.which("ffmpeg")
+    if ffmpeg is None:
+        return False
+    h, w = frames[0].shape[:2]
+    cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
+           "-r", str(fps), "-i", "-", "-vf", f"scale={w * scale}:{h * scale}:flags=neighbor",
+           "-pix_fmt", "yuv420p", str(path)]
+    subprocess.run(cmd, input=b"".join(f.tobytes() for f in frames), check=True)
+    return True
+
+
+def save_grid(frames, path: Path, n: int = 16) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pick = [frames[int(i)] for i in np.linspace(0, len(frames) - 1, min(n, len(frames)))]
+    cols = 4
+    rows = (len(pick) + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(2 * cols, 2 * rows))
+    for ax in np.ravel(axes):
+        ax.axis("off")
+    for ax, f in zip(np.ravel(axes), pick):
+        ax.imshow(f, interpolation="nearest")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(prog="python -m dirl.view", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--track", default=dirl.DEFAULT_TRACK)
+    p.add_argument("--out", default="lap.gif", help="animated GIF of the camera's frames")
+    p.add_argument("--grid", default="", help="PNG grid of frames (default: <out>_grid.png)")
+    p.add_argument("--overhead", default="", help="PNG overhead map with the path (default: <out>_map.png)")
+    p.add_argument("--steps", type=int, default=6000, help="longest drive (20 ms steps)")
+    p.add_argument("--every", type=int, default=5, help="keep one frame every N steps")
+    p.add_argument("--size", type=int, default=64, help="image size (pixels)")
+    p.add_argument("--scale", type=int, default=3, help="upscaling of the GIF")
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    frames, path, track = record(a.track, a.steps, a.every, a.size)
+    fps = max(1, round(50 / a.every))
+    save_gif(frames, out, a.scale, fps)
+    mp4 = out.with_suffix(".mp4")
+    made_mp4 = save_mp4(frames, mp4, a.scale, fps)
+    grid = Path(a.grid or out.with_name(out.stem + "_grid.png"))
+    save_grid(frames, grid)
+    from dirl.report import plot_trajectories
+
+    overhead = Path(a.overhead or out.with_name(out.stem + "_map.png"))
+    plot_trajectories(track, {"expert": path}, overhead)
+    print(f"{len(frames)} frames -> {out}" + (f", {mp4}" if made_mp4 else " (no ffmpeg: no MP4)") + f"; {grid}; {overhead}")
+
+
+if __name__ == "__main__":
+    main()
