@@ -187,7 +187,7 @@ def smoothness_claim(results, track) -> dict:
     a, b = out["eq7"], out["eq6"]
     holds = a[0] < b[0] and a[1] > b[1] and a[2] < b[2]
     return {"claim": "reward (7) drives smoother than (6): slower in curves, faster on straights",
-            "measured": f"eq7: {a[0]:.0f} km/h in curves, {a[1]:.0f} on straights, |trackPos| {a[2]:.2f} in curves; "
+            "measured": f"eq7: {a[0]:.0f} km/h in curves, {a[1]:.0f} on straights, abs(trackPos) {a[2]:.2f} in curves; "
                         f"eq6: {b[0]:.0f}, {b[1]:.0f}, {b[2]:.2f}",
             "holds": "yes" if holds else "no"}
 

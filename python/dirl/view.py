@@ -82,6 +82,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--scale", type=int, default=3, help="upscaling of the GIF")
     a = p.parse_args(argv)
     out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
     frames, path, track = record(a.track, a.steps, a.every, a.size)
     fps = max(1, round(50 / a.every))
     save_gif(frames, out, a.scale, fps)
