@@ -61,9 +61,12 @@ class ILConfig:
     """Longest evaluation drive (control steps of 20 ms)."""
     reward: str = "eq7"
     """Reward reported by the evaluation (return over the first 300 steps)."""
-    expert_speed: float = 0.85
+    expert_speed: float = 0.7
     """The demonstrator drives at this fraction of the expert's full speed (more margin for a
-    learner that imitates it imperfectly)."""
+    learner that imitates it imperfectly; 0.85 gave no completed lap, 0.7 did)."""
+    keep_best: bool = True
+    """Return the round whose test drive went furthest (laps first, then distance) rather than
+    the last round: DAgger's rounds do not improve monotonically."""
     net: NetConfig = field(default_factory=NetConfig)
 
 
@@ -217,6 +220,8 @@ def run_dagger(cfg: ILConfig, out_dir: Path | None = None, progress: Progress = 
     images = np.zeros((0, 3, *cfg.image_size), np.uint8)
     actions = np.zeros((0, 3), np.float32)
     rounds = []
+    best = (-1, -1.0, 0)  # (laps, distance, round)
+    best_state = None
     for k in range(cfg.dagger_rounds + 1):
         beta = beta_for_round(cfg, k)
         progress("round", {"round": k, "beta": beta})
@@ -233,7 +238,16 @@ def run_dagger(cfg: ILConfig, out_dir: Path | None = None, progress: Progress = 
                "loss": losses[-1], **{f"eval_{k2}": v for k2, v in ev.items() if k2 != "trajectory"}}
         rounds.append(row)
         progress("round_done", row)
-    result = {"net": net, "images": images, "actions": actions, "rounds": rounds, "device": str(device)}
+        score = (ev["laps"], ev["distance_m"], k)
+        if best_state is None or score[:2] > best[:2]:
+            best = score
+            best_state = {n: v.detach().clone() for n, v in net.state_dict().items()}
+    if cfg.keep_best and best_state is not None:
+        net.load_state_dict(best_state)
+    for r in rounds:
+        r["selected"] = r["round"] == (best[2] if cfg.keep_best else cfg.dagger_rounds)
+    result = {"net": net, "images": images, "actions": actions, "rounds": rounds, "device": str(device),
+              "selected_round": best[2] if cfg.keep_best else cfg.dagger_rounds}
     if out_dir is not None:
         save_il(out_dir, cfg, net, images, actions, rounds)
     return result

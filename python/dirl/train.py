@@ -349,7 +349,9 @@ def write_report(cfg: TrainConfig, run: Path, il_rounds, rl_res, evals, wall: di
           "## Test episodes (the paper's Table 7)", "", table(rows, cols), ""]
     if il_rounds:
         md += ["## IL rounds (DAgger)", "", table(il_rounds, ["round", "beta", "labels", "loss", "eval_distance_m",
-                                                               "eval_laps", "eval_mean_abs_trackpos", "eval_failure"]), ""]
+                                                               "eval_laps", "eval_lap_time_s", "eval_mean_abs_trackpos",
+                                                               "eval_failure", "selected"]), "",
+               "The IL policy used afterwards is the selected round's (furthest test drive).", ""]
     if rl_res:
         md += [f"RL: {rl_res['env_steps']} env steps, {len(rl_res['episodes'])} episodes, "
                f"{rl_res['env_steps_per_s']:.0f} env steps/s including learning.", ""]
