@@ -242,7 +242,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     state = {"last_ck": time.time(), "best": -np.inf, "stop": False, "col": None}
     holder: dict = {}
 
-    def checkpoint(final: bool = False):
+    def checkpoint():
         learner, col = holder.get("learner"), holder.get("collector")
         if learner is None:
             return
@@ -286,7 +286,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
                          resume=resume, on_start=on_start)
     finally:
         signal.signal(signal.SIGINT, old)
-    checkpoint(final=True)
+    checkpoint()
     bar.close()
     write_csv(rl / "episodes.csv", res["episodes"])
     write_csv(rl / "updates.csv", res["updates"])

@@ -215,6 +215,7 @@ impl Env {
         self.time = 0.0;
         self.lap_start_time = 0.0;
         self.prev_wheel_rotations = self.world.wheel_rotations();
+        self.sensors = Sensors::default();
         self.update_sensors(false, [0.0; WHEELS]);
     }
 
@@ -345,9 +346,6 @@ impl Env {
         s.wheel_spin = wheel_spin;
         if wall_contact {
             s.damage += 1.0;
-        }
-        if self.info.steps == 0 {
-            s.damage = 0.0;
         }
         s.z = state.position.z as f64 - loc.z;
         s.d1 = track.d1(loc.s);
