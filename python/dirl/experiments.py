@@ -107,7 +107,6 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
                                           f"reward eq7, {track_label(track)}"))
     plots.append(plot_return_300(r300m, out / "il_vs_dirl_return_300.png"))
     import dirl
-    from dirl.il import evaluate_policy  # noqa: F401  (trajectories come from the runs' eval files)
 
     t1 = tracks[0]
     trajs = {}
