@@ -63,8 +63,8 @@ def solve(segs, free):
     l1 = (-x0 * d + b * y0) / det
     l2 = (-a * y0 + c * x0) / det
     assert l1 > 1 and l2 > 1, (l1, l2)
-    for i, l in zip(free, (l1, l2)):
-        base[i]["length"] = l
+    for i, length in zip(free, (l1, l2), strict=True):
+        base[i]["length"] = length
     x, y, _ = end_point(base)
     assert math.hypot(x, y) < 1e-6
     return base
@@ -112,7 +112,7 @@ def write(name, title, desc, width, side, segs):
     clearance = min_clearance(segs)
     assert clearance > width + 2 * side + 10, f"{name}: parts of the track are only {clearance:.1f} m apart"
     body = "\n".join(seg_xml(i, s) for i, s in enumerate(segs))
-    total = sum(l for s in segs for l, _ in steps_of(s))
+    total = sum(step for s in segs for step, _ in steps_of(s))
     text = f"""<?xml version="1.0" encoding="UTF-8"?>
 <!-- {title}: a built-in track of dirl, designed by scripts/design_builtin_tracks.py.
      {desc} Length {total:.2f} m. Same format as TORCS's track files. -->

@@ -1,10 +1,16 @@
 #!/usr/bin/env bash
-# Sets up (scripts/setup.sh) and runs every test: the Rust crates' tests, then pytest.
+# Sets up (scripts/setup.sh) and runs every test: the linters (clippy, ruff), the Rust crates'
+# tests, then pytest.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 DIRL_PROFILE=test bash scripts/setup.sh
 VENV="${DIRL_VENV:-$ROOT/.venv}"
+echo "[test] cargo clippy (warnings are errors)"
+cargo clippy --version >/dev/null 2>&1 || rustup component add clippy
+cargo clippy -q --workspace --all-targets -- -D warnings
+echo "[test] ruff check"
+"$VENV/bin/ruff" check -q .
 echo "[test] cargo test"
 cargo test --release -q --workspace --exclude dirl-py
 echo "[test] loom model check of the replay ring"

@@ -1,15 +1,20 @@
 """Learning components without the simulator: networks, the split, OU noise, the critic,
 checkpoints and datasets."""
 import copy
-import pickle
 
 import numpy as np
 import pytest
 import torch
 
 from dirl.ddpg import ActorCritic, DDPGConfig, OUNoise, noise_scale, soft_update
-from dirl.nets import ActionNet, Critic, ILNet, NetConfig, PerceptionNet, pick_device
-from dirl.storage import CorruptFileError, load_checkpoint, load_dataset, save_checkpoint, save_dataset
+from dirl.nets import ActionNet, ILNet, NetConfig, PerceptionNet, pick_device
+from dirl.storage import (
+    CorruptFileError,
+    load_checkpoint,
+    load_dataset,
+    save_checkpoint,
+    save_dataset,
+)
 
 
 def test_il_net_has_nine_layers_and_three_bounded_heads():

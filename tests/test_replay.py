@@ -96,7 +96,7 @@ def test_truncation_bootstraps_from_true_final_obs():
     add(20, 21, False, False, 4)
     s = ring.sample(400)
     got = {int(r): (o[0], x[0], te, tr) for r, o, x, te, tr in
-           zip(s["rewards"], s["obs"], s["next_obs"], s["terminated"], s["truncated"])}
+           zip(s["rewards"], s["obs"], s["next_obs"], s["terminated"], s["truncated"], strict=True)}
     assert got == {0: (0, 1, False, False), 1: (1, 2, False, True), 2: (10, 11, False, False),
                    3: (11, 12, True, False), 4: (20, 21, False, False)}
     # The target of a truncated transition bootstraps: terminated is False, next_obs is final.

@@ -3,17 +3,18 @@ loopback UDP on free ports. Every wait is bounded (socket timeouts, thread joins
 
 from __future__ import annotations
 
-import os
 import importlib.util
+import os
 import re
 import socket
 import sys
 import time
 from pathlib import Path
 
-import dirl
 import numpy as np
 import pytest
+
+import dirl
 from dirl import scr
 
 SCALARS = [
@@ -292,7 +293,7 @@ def test_vision_image_matches_obs(g1, server_factory):
     )
     obs, _ = ref.reset(seed=0)
     s = c.handshake()
-    for t in range(30):
+    for _ in range(30):
         img = np.array(s["img"])
         assert img.shape == (12288,) and img.min() >= 0 and img.max() <= 255
         assert np.all(img == np.round(img))

@@ -1,9 +1,9 @@
 """Tracks from Python: built-in, TORCS files, errors."""
 import numpy as np
 import pytest
+from conftest import SHARED_TRACKS
 
 import dirl
-from conftest import SHARED_TRACKS
 
 
 def test_builtin_tracks_are_listed_and_load():

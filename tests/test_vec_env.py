@@ -62,7 +62,7 @@ def test_termination_and_next_step_autoreset():
 def test_truncation_at_max_steps():
     env = dirl.VecEnv("dirl-speedway", num_envs=2, seed=0, max_steps=50)
     env.reset()
-    for i in range(50):
+    for _ in range(50):
         obs, rew, term, trunc, info = env.step(env.expert_actions())
     assert trunc.all() and not term.any()
 
@@ -74,10 +74,10 @@ def test_same_seed_same_trajectory_and_thread_count_does_not_matter():
         return expert_rollout(env, 200)
 
     a, b, c = run(1, 5), run(2, 5), run(2, 6)
-    for x, y in zip(a, b):
-        for u, v in zip(x, y):
+    for x, y in zip(a, b, strict=True):
+        for u, v in zip(x, y, strict=True):
             np.testing.assert_array_equal(u, v)
-    assert any(not np.array_equal(x[0], y[0]) for x, y in zip(a, c))
+    assert any(not np.array_equal(x[0], y[0]) for x, y in zip(a, c, strict=True))
 
 
 def test_reset_with_the_same_seed_twice_gives_the_same_episode():
@@ -86,7 +86,7 @@ def test_reset_with_the_same_seed_twice_gives_the_same_episode():
     a = expert_rollout(env, 100)
     env.reset(seed=9)
     b = expert_rollout(env, 100)
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x[0], y[0])
 
 

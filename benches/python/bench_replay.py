@@ -164,7 +164,7 @@ def bench(kind, shape, dtype, capacity, quick):
         "sb3": lambda: sb3.add(b["obs"], b["next_obs"], b["actions"], b["rewards"], b["terminated"], infos),
         "numpy": lambda: nr.add(b["obs"], b["actions"], b["rewards"], b["terminated"], b["next_obs"]),
     }, calls_i, reps)
-    del sb3, nr
+    sb3 = nr = None  # free them before the threaded runs
 
     # Insertion from 2 threads vs 1 (each thread its own stream, a continuing episode per
     # env), same total work, runs alternated.

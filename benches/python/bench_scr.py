@@ -21,8 +21,9 @@ import subprocess
 import sys
 import time
 
-import dirl
 import numpy as np
+
+import dirl
 
 FIELD = re.compile(rb"\(([^()]*)\)")
 

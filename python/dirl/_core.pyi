@@ -1,6 +1,5 @@
 # Type stubs of the Rust extension module dirl._core (crates/dirl-py).
 from os import PathLike
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt

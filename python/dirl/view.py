@@ -62,7 +62,7 @@ def save_grid(frames, path: Path, n: int = 16) -> None:
     fig, axes = plt.subplots(rows, cols, figsize=(2 * cols, 2 * rows))
     for ax in np.ravel(axes):
         ax.axis("off")
-    for ax, f in zip(np.ravel(axes), pick):
+    for ax, f in zip(np.ravel(axes), pick, strict=False):  # the grid may have spare cells
         ax.imshow(f, interpolation="nearest")
     fig.tight_layout()
     fig.savefig(path, dpi=100)

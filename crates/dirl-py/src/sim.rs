@@ -297,10 +297,10 @@ impl PyVecEnv {
         if !(1..=100).contains(&substeps) {
             return Err(PyValueError::new_err(format!("substeps must be in 1..=100, got {substeps}")));
         }
-        if let Some(t) = threads {
-            if !(1..=1024).contains(&t) {
-                return Err(PyValueError::new_err(format!("threads must be in 1..=1024 or None, got {t}")));
-            }
+        if let Some(t) = threads
+            && !(1..=1024).contains(&t)
+        {
+            return Err(PyValueError::new_err(format!("threads must be in 1..=1024 or None, got {t}")));
         }
         if !perturb.is_finite() || !start_speed.is_finite() {
             return Err(PyValueError::new_err("perturb and start_speed must be finite numbers"));

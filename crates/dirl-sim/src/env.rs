@@ -103,7 +103,7 @@ impl EnvConfig {
             return Err(SimError::invalid(format!("start_speed must be in [0, 300] km/h, got {}", self.start_speed_kmh)));
         }
         for a in self.range_finder_angles {
-            if !(a.abs() <= std::f64::consts::PI + 1e-9) {
+            if !(-std::f64::consts::PI - 1e-9..=std::f64::consts::PI + 1e-9).contains(&a) {
                 return Err(SimError::invalid(format!("range-finder angle {} deg is out of -180..180", a.to_degrees())));
             }
         }

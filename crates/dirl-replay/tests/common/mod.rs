@@ -40,7 +40,7 @@ pub fn expected(w: u64, e: u64, t: u64) -> (u64, u64, bool, bool) {
     let obs = if pos == 0 { frame_id(RESET, w, e, ep) } else { frame_id(STEP, w, e, t - 1) };
     let next = frame_id(STEP, w, e, t);
     let done = pos == l - 1;
-    (obs, next, done && ep % 2 == 1, done && ep % 2 == 0)
+    (obs, next, done && !ep.is_multiple_of(2), done && ep.is_multiple_of(2))
 }
 
 /// Inserts step `t` of all `n` envs of writer `w` (u8 frames of `flen` bytes).

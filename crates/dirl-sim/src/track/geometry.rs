@@ -263,7 +263,7 @@ pub fn build(spec: &TrackSpec, source: &str) -> Result<Geometry> {
                 // Constant radius: each step turns arc / steps exactly.
                 turn * (arc / steps as f64) / cur_length
             };
-            if turn != 0.0 && !(r > 0.0) {
+            if turn != 0.0 && (r.is_nan() || r <= 0.0) {
                 return Err(err(format!("spiral radius reaches {r} m")));
             }
             let p = Piece { s0: s_total, length: cur_length, x0: x, y0: y, heading0: heading, curvature, segment: index };

@@ -203,7 +203,7 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
                 let end_radius = ctx.num(seg, "end radius")?.unwrap_or(radius);
                 let arc = ctx.num(seg, "arc")?.ok_or_else(|| ctx.err("curve without \"arc\""))?;
                 for (what, r) in [("radius", radius), ("end radius", end_radius)] {
-                    if !(r >= 0.5 && r <= 1e5) {
+                    if !(0.5..=1e5).contains(&r) {
                         return Err(ctx.err(format!("{what} {r} m is out of range [0.5, 100000]")));
                     }
                 }
@@ -221,10 +221,10 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
             Some(other) => return Err(ctx.err(format!("unknown profil {other:?}"))),
         };
         let profil_steps = ctx.num(seg, "profil steps")?;
-        if let Some(n) = profil_steps {
-            if !(1.0..=10_000.0).contains(&n) {
-                return Err(ctx.err(format!("profil steps {n} is out of range 1..10000")));
-            }
+        if let Some(n) = profil_steps
+            && !(1.0..=10_000.0).contains(&n)
+        {
+            return Err(ctx.err(format!("profil steps {n} is out of range 1..10000")));
         }
         let spec = SegmentSpec {
             name,
