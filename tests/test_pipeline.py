@@ -10,7 +10,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -41,7 +40,7 @@ def test_one_update_of_each_algorithm_changes_its_weights(algo):
                        np.zeros(4, bool), np.zeros(4, bool), nxt)
     before = [copy.deepcopy(a.state_dict()) for a in learner.agents]
     learner.update(ring, updates_done=0)
-    for a, b in zip(learner.agents, before):
+    for a, b in zip(learner.agents, before, strict=True):
         after = a.state_dict()
         for part in ("actor.", "critic."):
             assert any(not torch.equal(after[k], b[k]) for k in after if k.startswith(part)), f"{algo}: {part} unchanged"
@@ -72,6 +71,11 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     summary = json.loads((run / "summary.json").read_text())
     assert {r["policy"] for r in summary["evaluation"]} == {"il", "dirl"}
     assert summary["rl"]["env_steps"] >= 600
+    # Greedy test drives before learning and every --eval-every (300 in --quick) env steps.
+    tests = summary["rl"]["tests"]
+    assert [t["env_steps"] for t in tests][:1] == [0] and len(tests) >= 3
+    assert all(t["steps"] >= 1 and "return_3000" in t for t in tests)
+    assert (run / "rl" / "tests.csv").is_file()
 
 
 def test_train_help_documents_every_option():

@@ -87,6 +87,9 @@ class DDPGConfig:
     critic_hidden: int = 256
     max_episode_steps: int = 1500
     """Episodes of the training cars are truncated after this many steps."""
+    eval_every_steps: int = 10_000
+    """A greedy test drive (no noise) every this many env steps, and one before learning starts
+    (0: none); the runs' "first lap" figures come from these."""
     reward: str = "eq7"
     track: str = dirl.DEFAULT_TRACK
     seed: int = 0
@@ -125,7 +128,7 @@ class OUNoise:
 
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     with torch.no_grad():
-        for t, s in zip(target.parameters(), source.parameters()):
+        for t, s in zip(target.parameters(), source.parameters(), strict=True):
             t.mul_(1.0 - tau).add_(s, alpha=tau)
 
 
@@ -311,6 +314,8 @@ class Collector:
         self.ep_len = np.zeros(cfg.num_envs, int)
         self.ep_speed = np.zeros(cfg.num_envs)
         self.episodes: list[dict] = []
+        self.tests: list[dict] = []
+        """Greedy test drives so far (filled by `train_ddpg`)."""
         self.actor_lock = threading.Lock()
         self.step_lock = threading.Lock()
         self.i_speed = self.env.sensor_names.index("speedX")
@@ -356,9 +361,12 @@ def train_ddpg(cfg: DDPGConfig, il_net: ILNet | None, progress: Progress = _quie
                on_update: Callable[[int, dict], None] | None = None,
                should_stop: Callable[[], bool] = lambda: False,
                resume: dict | None = None,
-               on_start: Callable[[Learner, Collector], None] | None = None) -> dict:
-    """Trains until `total_steps` env steps (or `episodes` episodes). Returns the learner,
-    the ring, per-episode and per-update logs and throughput."""
+               on_start: Callable[[Learner, Collector], None] | None = None,
+               evaluate: Callable[[Learner], dict] | None = None) -> dict:
+    """Trains until `total_steps` env steps (or `episodes` episodes). `evaluate(learner)` runs
+    a greedy test drive every `eval_every_steps` env steps (in the learner's thread, so the
+    weights do not change under it). Returns the learner, the ring, per-episode, per-update and
+    per-test logs and throughput."""
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     device = pick_device(cfg.device)
@@ -368,9 +376,27 @@ def train_ddpg(cfg: DDPGConfig, il_net: ILNet | None, progress: Progress = _quie
     if resume:
         learner.load_state_dict_all(resume["learner"])
     col = Collector(cfg, learner, ring, rng)
+    eval_s = [0.0]
     if resume:
         col.steps = int(resume["env_steps"])
         col.episodes = list(resume["episodes"])
+        col.tests = list(resume.get("tests", []))
+    evals = col.tests
+    next_eval = (len(evals) * cfg.eval_every_steps) if cfg.eval_every_steps else None
+
+    def maybe_evaluate(final: bool = False) -> None:
+        nonlocal next_eval
+        if evaluate is None or next_eval is None or (col.steps < next_eval and not final):
+            return
+        if final and evals and evals[-1]["env_steps"] == col.steps:
+            return
+        te = time.perf_counter()
+        ev = evaluate(learner)
+        eval_s[0] += time.perf_counter() - te
+        evals.append({"test": len(evals), "env_steps": col.steps, "episodes": len(col.episodes),
+                      "updates": updates, **ev})
+        progress("test", evals[-1])
+        next_eval = (col.steps // cfg.eval_every_steps + 1) * cfg.eval_every_steps
     if on_start is not None:
         on_start(learner, col)
     updates_log: list[dict] = []
@@ -397,12 +423,14 @@ def train_ddpg(cfg: DDPGConfig, il_net: ILNet | None, progress: Progress = _quie
             error.append(e)
             stop.set()
 
+    maybe_evaluate()  # the initial policy, before any experience
     thread = None
     if cfg.threaded:
         thread = threading.Thread(target=collect_loop, name="dirl-collector", daemon=True)
         thread.start()
     last_report = 0.0
     while not done() and not stop.is_set():
+        maybe_evaluate()
         if not cfg.threaded:
             col.step()
         ready = col.steps >= cfg.warmup_steps and len(ring) >= cfg.batch_size
@@ -424,13 +452,16 @@ def train_ddpg(cfg: DDPGConfig, il_net: ILNet | None, progress: Progress = _quie
             recent = [e["return"] for e in col.episodes[-10:]]
             progress("ddpg", {"env_steps": col.steps, "of": cfg.total_steps, "episodes": len(col.episodes),
                               "recent_return": float(np.mean(recent)) if recent else float("nan"),
-                              "sps": (col.steps - steps0) / max(1e-9, now - t0), "updates": updates})
+                              "sps": (col.steps - steps0) / max(1e-9, now - t0 - eval_s[0]), "updates": updates})
     stop.set()
     if thread is not None:
         thread.join()
     if error:
         raise error[0]
+    if not should_stop():
+        maybe_evaluate(final=True)
     wall = time.perf_counter() - t0
-    return {"learner": learner, "ring": ring, "episodes": col.episodes, "updates": updates_log,
-            "env_steps": col.steps, "wall_s": wall, "env_steps_per_s": (col.steps - steps0) / max(wall, 1e-9),
+    return {"learner": learner, "ring": ring, "episodes": col.episodes, "updates": updates_log, "evals": evals,
+            "env_steps": col.steps, "wall_s": wall, "eval_s": eval_s[0],
+            "env_steps_per_s": (col.steps - steps0) / max(wall - eval_s[0], 1e-9),
             "num_updates": updates}

@@ -1,4 +1,5 @@
-"""`python -m dirl.experiments paper`: the paper's comparison as one command.
+"""`python -m dirl.experiments paper`: the paper's comparison as one command;
+`python -m dirl.experiments il`: DAgger against behavioural cloning with the same labels.
 
 On three tracks (TORCS's g-track-1 when it can be found — ../shared/tracks, $DIRL_SHARED_TRACKS
 or an installed torcs-data — else dirl-speedway; then dirl-technical and dirl-spirals, or
@@ -6,6 +7,11 @@ or an installed torcs-data — else dirl-speedway; then dirl-technical and dirl-
 eq6 and eq6-limit50 on the first track; `--seeds N` repeats with seeds 0..N-1. One IL stage per
 track and seed is trained and shared by IL, DIRL and AMDDPG. Writes `experiment.md` with the
 figures, the Table 7 analogue and, beside each of the paper's claims, what this run measured.
+
+`il` trains, on each track (g-track-1 and the built-in tracks by default), DAgger (beta 1, then
+0.5, 0.25, ...) and behavioural cloning through the same loop with beta = 1 in every round: the
+same labels per round, the same training after each round, the same test drive and the same
+choice of the best round; only who drives while the expert labels differs. Writes `il.md`.
 """
 from __future__ import annotations
 
@@ -16,8 +22,18 @@ from pathlib import Path
 
 import numpy as np
 
+import dirl
 from dirl import train as T
-from dirl.report import plot_learning_curves, plot_return_300, plot_speed_map, plot_trajectories, read_csv, save_json, table
+from dirl.il import curve_stats
+from dirl.report import (
+    plot_learning_curves,
+    plot_return_300,
+    plot_speed_map,
+    plot_trajectories,
+    read_csv,
+    save_json,
+    table,
+)
 
 
 def default_tracks() -> list[str]:
@@ -40,14 +56,15 @@ def track_label(t: str) -> str:
     return Path(t).stem if t.endswith(".xml") else t
 
 
-def first_lap_episode(episodes: list[dict]) -> int | None:
-    for i, e in enumerate(episodes):
-        if int(e["laps"]) >= 1:
-            return i + 1
-    return None
+def first_lap_episodes(summary: dict) -> int | None:
+    """Training episodes finished before the run's first greedy test drive that completed a lap
+    (0: the initial policy already laps; None: no test drive lapped)."""
+    fl = (summary.get("rl") or {}).get("first_lap_test")
+    return None if fl is None else int(fl["episodes"])
 
 
-def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int | None, progress: bool) -> Path:
+def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int | None, progress: bool,
+              il_from: str = "") -> Path:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results: dict = {}
@@ -56,8 +73,12 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
             base = dict(track=track, seed=seed, quick=quick, out=str(out / "runs"), progress=progress, reward="eq7")
             if steps:
                 base["steps"] = steps
-            il = T.run(T.apply(T.TrainConfig(), {**base, "algo": "dagger"} | ({} if not quick else T.QUICK)))
-            il_ck = str(Path(il["run_dir"]) / "il" / "il.pt")
+            reuse = Path(il_from) / f"{track_label(track)}__dagger__{seed}" / "il.pt" if il_from else None
+            il_cfg = {**base, "algo": "dagger"} | ({} if not quick else T.QUICK)
+            if reuse is not None and reuse.is_file():
+                il_cfg["il_checkpoint"] = str(reuse)
+            il = T.run(T.apply(T.TrainConfig(), il_cfg))
+            il_ck = il_cfg.get("il_checkpoint") or str(Path(il["run_dir"]) / "il" / "il.pt")
             jobs = [("ddpg", "eq7"), ("amddpg", "eq7"), ("dirl", "eq7")]
             if ti == 0:
                 jobs += [("dirl", "eq6"), ("dirl", "eq6-limit50")]
@@ -87,26 +108,30 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
         policy = "il" if algo == "il" else algo
         ev = _eval_row(s, policy)
         run_dir = Path(s["run_dir"])
-        episodes = read_csv(run_dir / "rl" / "episodes.csv")
-        fl = first_lap_episode(episodes) if episodes else None
-        lap_eps.setdefault((track, name), []).append(fl)
+        episodes = read_csv(run_dir / "rl" / "episodes.csv") if (run_dir / "rl" / "episodes.csv").is_file() else []
+        fl = first_lap_episodes(s)
+        if algo != "il":
+            lap_eps.setdefault((track, name), []).append(fl)
         rows.append({"seed": seed, "track": track_label(track), "algorithm": name,
-                     "training episodes": len(episodes), "first lap at episode": fl if fl else "-",
+                     "training episodes": len(episodes), "first lap after episodes": "-" if fl is None else fl,
                      "test steps": ev.get("test steps", 0), "total reward": ev.get("total reward", float("nan")),
                      "return (300 steps)": ev.get("return (300 steps)", float("nan")),
+                     "return (3000 steps)": ev.get("return (3000 steps)", float("nan")),
                      "avg speed (km/h)": ev.get("avg speed (km/h)", float("nan")),
                      "track completed": ev.get("track completed", "?")})
         if reward == "eq7" and seed == 0 and episodes:
             curves.setdefault(track, {})[algo] = episodes
         if reward == "eq7" and algo in ("il", "dirl"):
-            r300.setdefault(track_label(track), {}).setdefault(algo, []).append(ev.get("return (300 steps)", np.nan))
-    r300m = {t: {p: float(np.nanmean(v)) for p, v in d.items()} for t, d in r300.items()}
+            for h in (300, 3000):
+                r300.setdefault(h, {}).setdefault(track_label(track), {}).setdefault(algo, []).append(
+                    ev.get(f"return ({h} steps)", np.nan))
+    r300m, r3000m = ({t: {p: float(np.nanmean(v)) for p, v in d.items()} for t, d in r300.get(h, {}).items()}
+                     for h in (300, 3000))
     plots = []
     for track, c in curves.items():
         plots.append(plot_learning_curves(c, out / f"learning_curves_{track_label(track)}.png",
                                           f"reward eq7, {track_label(track)}"))
     plots.append(plot_return_300(r300m, out / "il_vs_dirl_return_300.png"))
-    import dirl
 
     t1 = tracks[0]
     trajs = {}
@@ -121,9 +146,9 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
         plots.append(plot_trajectories(dirl.load_track(t1), trajs, out / "trajectories_il_vs_dirl.png"))
         if "dirl" in trajs:
             plots.append(plot_speed_map(dirl.load_track(t1), trajs["dirl"], out / "speed_map_dirl.png"))
-    claims = paper_claims(results, tracks, lap_eps, r300m)
-    cols = ["seed", "track", "algorithm", "training episodes", "first lap at episode", "test steps",
-            "total reward", "return (300 steps)", "avg speed (km/h)", "track completed"]
+    claims = paper_claims(results, tracks, lap_eps, r300m, r3000m)
+    cols = ["seed", "track", "algorithm", "training episodes", "first lap after episodes", "test steps",
+            "total reward", "return (300 steps)", "return (3000 steps)", "avg speed (km/h)", "track completed"]
     md = ["# The paper's experiments, measured in dirl", "",
           f"Tracks: {', '.join(track_label(t) for t in tracks)}; seeds: {seeds}; wall time {wall / 60:.1f} min.", "",
           "## Claims of the paper and what this run measured", "", table(claims, ["claim", "measured", "holds"]), "",
@@ -135,29 +160,37 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
     return path
 
 
-def paper_claims(results, tracks, lap_eps, r300m) -> list[dict]:
-    claims = []
+def _ratios(means: dict, tracks: list[str]) -> list[tuple[str, float]]:
     ratios = []
     for t in tracks:
-        d = r300m.get(track_label(t), {})
+        d = means.get(track_label(t), {})
         if "il" in d and "dirl" in d and d["il"] != 0:
             ratios.append((track_label(t), d["dirl"] / abs(d["il"]) if d["il"] > 0 else float("inf")))
-    meas = ", ".join(f"{t}: {r:.2f}x" for t, r in ratios) or "n/a"
-    claims.append({"claim": "DIRL's return over 300 steps is 30-60 % above IL's on each map",
-                   "measured": meas, "holds": "yes" if ratios and all(r >= 1.3 for _, r in ratios) else "no"})
+    return ratios
+
+
+def paper_claims(results, tracks, lap_eps, r300m, r3000m) -> list[dict]:
+    claims = []
+    for h, means, note in ((300, r300m, ""), (3000, r3000m, " (dirl's longer horizon, not the paper's)")):
+        ratios = _ratios(means, tracks)
+        claims.append({"claim": f"DIRL's return over {h} steps is 30-60 % above IL's on each map{note}",
+                       "measured": ", ".join(f"{t}: {r:.2f}x" for t, r in ratios) or "n/a",
+                       "holds": "yes" if ratios and all(r >= 1.3 for _, r in ratios) else "no"})
     parts, holds = [], []
     for t in tracks:
-        de = [x for x in lap_eps.get((t, "dirl"), []) if x]
+        de = [x for x in lap_eps.get((t, "dirl"), []) if x is not None]
+        dm = float(np.mean(de)) if de else None
         for base in ("ddpg", "amddpg"):
-            be = lap_eps.get((t, base), [])
-            dm = np.mean(de) if de else None
-            bm = np.mean([x for x in be if x]) if any(be) else None
-            parts.append(f"{track_label(t)} {base}: {dm if dm else 'never'} vs {bm if bm else 'never'}")
-            holds.append(dm is not None and (bm is None or dm <= 0.5 * bm))
-    claims.append({"claim": "DIRL needs about half the training episodes of DDPG and AMDDPG (first lap)",
+            be = [x for x in lap_eps.get((t, base), []) if x is not None]
+            bm = float(np.mean(be)) if be else None
+            fmt = lambda m: "never" if m is None else f"{m:g}"  # noqa: E731
+            parts.append(f"{track_label(t)}: DIRL {fmt(dm)} vs {base} {fmt(bm)}")
+            holds.append(dm is not None and (bm is None or dm < 0.5 * bm))
+    claims.append({"claim": "DIRL needs about half the training episodes of DDPG and AMDDPG "
+                            "(episodes before the first greedy test lap)",
                    "measured": "; ".join(parts), "holds": "yes" if holds and all(holds) else "no"})
     done = []
-    for (seed, t, algo, reward), s in results.items():
+    for (_seed, _track, algo, reward), s in results.items():
         if algo == "dirl" and reward == "eq7":
             done.append(_eval_row(s, "dirl").get("track completed") == "yes")
     claims.append({"claim": "DIRL completes every map", "measured": f"{sum(done)}/{len(done)} test laps completed",
@@ -176,11 +209,8 @@ def smoothness_claim(results, track) -> dict:
         if not p.is_file():
             continue
         with np.load(p) as z:
-            tr = z["dirl"]
-        v, d1, pos = tr[:, 2], tr[:, 4], np.abs(tr[:, 3])
-        out[reward] = (float(v[d1 <= 10].mean()) if (d1 <= 10).any() else np.nan,
-                       float(v[d1 > 50].mean()) if (d1 > 50).any() else np.nan,
-                       float(pos[d1 <= 10].mean()) if (d1 <= 10).any() else np.nan)
+            c = curve_stats(z["dirl"])
+        out[reward] = (c["speed_curves_kmh"], c["speed_straights_kmh"], c["abs_trackpos_curves"])
     if len(out) < 2:
         return {"claim": "reward (7) drives smoother than (6)", "measured": "n/a", "holds": "no"}
     a, b = out["eq7"], out["eq6"]
@@ -191,20 +221,88 @@ def smoothness_claim(results, track) -> dict:
             "holds": "yes" if holds else "no"}
 
 
+def _round_logger(what: str):
+    def log(stage: str, st: dict) -> None:
+        if stage == "round_done":
+            print(f"[il] {what} round {st['round']}: {st['labels']} labels, drove {st['eval_distance_m']:.0f} m "
+                  f"({st['eval_failure']}), laps {st['eval_laps']}", flush=True)
+    return log
+
+
+def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path) -> Path:
+    import dataclasses
+
+    from dirl.il import ILConfig, run_dagger
+    from dirl.report import write_csv
+
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    rows = []
+    for seed in range(seeds):
+        for track in tracks:
+            for method, beta0, decay in (("dagger", 0.5, 0.5), ("bc", 1.0, 1.0)):
+                cfg = ILConfig(track=track, seed=seed, beta0=beta0, beta_decay=decay)
+                if quick:
+                    cfg = dataclasses.replace(cfg, labels=256, dagger_rounds=1, epochs=2, eval_steps=300)
+                t1 = time.perf_counter()
+                res = run_dagger(cfg, out / f"{track_label(track)}__{method}__{seed}",
+                                 progress=_round_logger(f"{track_label(track)} {method}"))
+                write_csv(out / f"{track_label(track)}__{method}__{seed}" / "rounds.csv", res["rounds"])
+                sel = next(r for r in res["rounds"] if r["selected"])
+                last = res["rounds"][-1]
+                rows.append({"track": track_label(track), "method": method, "seed": seed,
+                             "labels": last["labels"], "selected round": sel["round"],
+                             "distance (m)": sel["eval_distance_m"], "laps": sel["eval_laps"],
+                             "lap time (s)": sel["eval_lap_time_s"] or "-",
+                             "avg speed (km/h)": sel["eval_avg_speed_kmh"],
+                             "mean abs(trackPos)": sel["eval_mean_abs_trackpos"],
+                             "distance per round (m)": " / ".join(f"{r['eval_distance_m']:.0f}" for r in res["rounds"]),
+                             "wall (s)": time.perf_counter() - t1})
+                save_json(out / "il.json", {"rows": rows})
+    wall = time.perf_counter() - t0
+    cols = ["track", "method", "seed", "labels", "selected round", "distance (m)", "laps", "lap time (s)",
+            "avg speed (km/h)", "mean abs(trackPos)", "distance per round (m)", "wall (s)"]
+    wins = []
+    for seed in range(seeds):
+        for track in tracks:
+            d = {r["method"]: r for r in rows if r["track"] == track_label(track) and r["seed"] == seed}
+            key = lambda r: (r["laps"], r["distance (m)"])  # noqa: E731
+            wins.append((track_label(track), seed, key(d["dagger"]) > key(d["bc"])))
+    md = ["# DAgger against behavioural cloning, the same labels", "",
+          f"Tracks: {', '.join(track_label(t) for t in tracks)}; seeds: {seeds}; wall time {wall / 60:.1f} min. "
+          "Each round adds the same number of expert labels; BC's rounds are driven by the expert "
+          "(beta = 1), DAgger's by the learner with probability 1 - beta. Distance before the first failure "
+          "of a test drive from the start line (at most one lap), for the round each method selected.", "",
+          table(rows, cols), "",
+          f"DAgger went further than BC on {sum(w for *_, w in wins)} of {len(wins)} (track, seed) pairs: "
+          + ", ".join(f"{t} (seed {s}): {'DAgger' if w else 'BC'}" for t, s, w in wins) + "."]
+    path = out / "il.md"
+    path.write_text("\n".join(md) + "\n")
+    return path
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m dirl.experiments", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("experiment", choices=["paper"])
+    p.add_argument("experiment", choices=["paper", "il"])
     p.add_argument("--quick", action="store_true", help="tiny budgets (a few minutes; CI runs this)")
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--tracks", default="", help="comma-separated tracks (default: g-track-1 or dirl-speedway, dirl-technical, dirl-spirals)")
     p.add_argument("--steps", type=int, default=0, help="RL steps per run (default: dirl.train's)")
+    p.add_argument("--il-from", default="", help="paper: reuse the IL stages of an `il` experiment folder "
+                   "(<dir>/<track>__dagger__<seed>/il.pt) where they exist")
     p.add_argument("--out", default="", help="output folder (default runs/experiments/paper__<timestamp>)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
     a = p.parse_args(argv)
-    tracks = [t.strip() for t in a.tracks.split(",") if t.strip()] or default_tracks()
-    out = Path(a.out or f"runs/experiments/paper__{time.strftime('%Y%m%d-%H%M%S')}")
-    path = run_paper(tracks, a.seeds, a.quick, out, a.steps or None, a.progress)
+    default = default_tracks()
+    if a.experiment == "il":
+        default = [default[0]] + [t for t in dirl.list_tracks() if t not in default[:1]]
+    tracks = [t.strip() for t in a.tracks.split(",") if t.strip()] or default
+    out = Path(a.out or f"runs/experiments/{a.experiment}__{time.strftime('%Y%m%d-%H%M%S')}")
+    if a.experiment == "il":
+        path = run_il_study(tracks, a.seeds, a.quick, out)
+    else:
+        path = run_paper(tracks, a.seeds, a.quick, out, a.steps or None, a.progress, a.il_from)
     print(f"[dirl] experiment report: {path}")
 
 

@@ -150,13 +150,33 @@ def train(net: ILNet, images: np.ndarray, actions: np.ndarray, cfg: ILConfig, de
     return losses
 
 
+LONG_HORIZON = 3000
+"""Steps (60 s) of the fixed-horizon return: 300 steps (6 s) from a standing start are mostly
+full-throttle acceleration, which any policy that presses the throttle gets (see
+docs/learning.md); 60 s include the curves."""
+
+
+def curve_stats(traj: np.ndarray) -> dict:
+    """Mean speed (km/h) in curves (d1 <= 10 m) and on straights (d1 > 50 m) and mean |trackPos|
+    in curves, from a trajectory of (x, y, speed km/h, trackPos, d1) rows."""
+    if len(traj) == 0:
+        return {"speed_curves_kmh": float("nan"), "speed_straights_kmh": float("nan"),
+                "abs_trackpos_curves": float("nan")}
+    v, pos, d1 = traj[:, 2], np.abs(traj[:, 3]), traj[:, 4]
+    curve, straight = d1 <= 10.0, d1 > 50.0
+    mean = lambda x, m: float(x[m].mean()) if m.any() else float("nan")  # noqa: E731
+    return {"speed_curves_kmh": mean(v, curve), "speed_straights_kmh": mean(v, straight),
+            "abs_trackpos_curves": mean(pos, curve)}
+
+
 def evaluate_policy(act: Callable[[dict], np.ndarray], track: str | dirl.Track, reward: str = "eq7",
                     max_steps: int = 6000, seed: int = 0, image_size=(64, 64), laps: int = 1,
-                    progress: Progress = _quiet) -> dict:
+                    horizon: int = LONG_HORIZON, progress: Progress = _quiet) -> dict:
     """Drives one car from the start line with `act(obs) -> (1, 3) actions` until it fails,
-    completes `laps` laps or reaches `max_steps`. Returns distance before failure (m), laps,
-    lap time (s), average speed (km/h), return over the first 300 steps, mean |trackPos|,
-    failure reason and the trajectory (x, y, speed km/h, trackPos, d1) every step."""
+    reaches `max_steps`, or has completed `laps` laps and driven `horizon` steps. Returns
+    distance before failure (m), laps, lap time (s), average speed (km/h), the return over the
+    first 300 and the first `horizon` steps, mean |trackPos|, speeds in curves and on straights,
+    the failure reason and the trajectory (x, y, speed km/h, trackPos, d1) every step."""
     env = dirl.VecEnv(track, num_envs=1, seed=seed, reward=reward, max_steps=max_steps + 1,
                       image=True, image_size=image_size)
     obs, _ = env.reset(seed=seed)
@@ -164,6 +184,7 @@ def evaluate_policy(act: Callable[[dict], np.ndarray], track: str | dirl.Track, 
     i_pos, i_v, i_d1 = names.index("trackPos"), names.index("speedX"), names.index("d1")
     traj = []
     ret300 = 0.0
+    ret_long = 0.0
     total_return = 0.0
     failure = "none"
     info = None
@@ -178,12 +199,14 @@ def evaluate_policy(act: Callable[[dict], np.ndarray], track: str | dirl.Track, 
         total_return += float(r[0])
         if steps <= 300:
             ret300 += float(r[0])
+        if steps <= horizon:
+            ret_long += float(r[0])
         if info["lap"][0] >= 1 and lap_time == 0.0:
             lap_time = float(info["lap_time"][0])
         if term[0]:
             failure = "crashed" if info["crashed"][0] else "off_track" if info["off_track"][0] else "backwards"
             break
-        if info["lap"][0] >= laps:
+        if info["lap"][0] >= laps and steps >= horizon:
             break
         if steps % 200 == 0:
             progress("evaluate", {"steps": steps, "dist": float(info["dist_raced"][0])})
@@ -195,10 +218,12 @@ def evaluate_policy(act: Callable[[dict], np.ndarray], track: str | dirl.Track, 
         "lap_time_s": lap_time,
         "avg_speed_kmh": dist / (steps * 0.02) * 3.6 if steps else 0.0,
         "return_300": ret300,
+        f"return_{horizon}": ret_long,
         "return": total_return,
         "steps": steps,
         "mean_abs_trackpos": float(np.mean(np.abs(traj[:, 3]))) if len(traj) else 0.0,
         "failure": failure,
+        **curve_stats(traj),
         "trajectory": traj,
     }
 

@@ -22,11 +22,11 @@ import os
 import signal
 import sys
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 ALGOS = ("il", "dagger", "ddpg", "ddpg-features", "amddpg", "dirl")
 
@@ -50,6 +50,7 @@ class TrainConfig:
     il_checkpoint: str = field(default="", metadata={"help": "reuse a trained IL stage (il.pt)"})
     eval_tracks: str = field(default="", metadata={"help": "comma-separated tracks to test on besides the training track"})
     eval_steps: int = field(default=6000, metadata={"help": "longest test episode (steps of 20 ms)"})
+    eval_every: int = field(default=10_000, metadata={"help": "a greedy test drive every this many RL env steps, and one before learning (0: none)"})
     critic_warmup: int = field(default=0, metadata={"help": "critic-only updates before the actor learns (DIRL)"})
     encoder_lr: float = field(default=0.0, metadata={"help": "fine-tune the IL encoder at this rate (0: frozen)"})
     noise: float = field(default=1.0, metadata={"help": "initial scale of the OU exploration noise (falls to a tenth over the run)"})
@@ -61,7 +62,7 @@ class TrainConfig:
     eval_il: bool = field(default=True, metadata={"help": "also test the IL policy (for IL-vs-RL comparisons)"})
 
 
-QUICK = {"il_labels": 256, "dagger_rounds": 1, "il_epochs": 2, "steps": 600, "eval_steps": 300}
+QUICK = {"il_labels": 256, "dagger_rounds": 1, "il_epochs": 2, "steps": 600, "eval_steps": 300, "eval_every": 300}
 
 
 def parse_args(argv: list[str] | None = None) -> TrainConfig:
@@ -134,6 +135,11 @@ class Bar:
         self.stage = None
 
     def __call__(self, stage: str, s: dict) -> None:
+        if stage == "test":
+            self.log(f"[rl] test drive after {s['env_steps']} env steps ({s['episodes']} episodes): "
+                     f"{s['distance_m']:.0f} m ({s['failure']}), laps {s['laps']}, "
+                     f"return {s['return_300']:.0f} (300 steps) / {s.get('return_3000', float('nan')):.0f} (3000)")
+            return
         if stage in ("round", "round_done"):
             if stage == "round_done":
                 self.log(f"[il] round {s['round']}: {s['labels']} labels, loss {s['loss']:.4f}, "
@@ -221,7 +227,8 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
                       num_envs=cfg.num_envs, total_steps=cfg.steps if cfg.steps > 0 else 10**12,
                       episodes=cfg.episodes, critic_warmup_steps=cfg.critic_warmup, encoder_lr=cfg.encoder_lr,
                       threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps),
-                      noise_start=cfg.noise, noise_end=0.1 * cfg.noise, actor_lr=cfg.actor_lr)
+                      noise_start=cfg.noise, noise_end=0.1 * cfg.noise, actor_lr=cfg.actor_lr,
+                      eval_every_steps=cfg.eval_every)
     if cfg.quick:
         dcfg = dataclasses.replace(dcfg, warmup_steps=100, buffer_size=5000, max_episode_steps=300)
     rl = run / "rl"
@@ -230,7 +237,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     if (rl / "latest.pt").is_file() and (rl / "replay.bin").is_file():
         ck = load_checkpoint(rl / "latest.pt")
         resume = {"learner": ck["learner"], "env_steps": ck["env_steps"], "episodes": ck["episodes"],
-                  "ring": dirl.ReplayRing.load(str(rl / "replay.bin"))}
+                  "tests": ck.get("tests", []), "ring": dirl.ReplayRing.load(str(rl / "replay.bin"))}
         bar.log(f"[rl] resuming at {ck['env_steps']} env steps, {len(ck['episodes'])} episodes")
     tb = None
     try:
@@ -239,7 +246,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
         tb = SummaryWriter(str(run / "tb"))
     except Exception as e:  # tensorboard missing: CSV logs only
         bar.log(f"[rl] no TensorBoard logs ({e})")
-    state = {"last_ck": time.time(), "best": -np.inf, "stop": False, "col": None}
+    state = {"last_ck": time.time(), "best": None, "stop": False, "col": None}
     holder: dict = {}
 
     def checkpoint():
@@ -250,14 +257,25 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
             tmp = rl / ".replay.bin.tmp"
             col.ring.save(str(tmp))
             os.replace(tmp, rl / "replay.bin")
-            state_d = {"learner": learner.state_dict_all(), "env_steps": col.steps,
+            state_d = {"learner": learner.state_dict_all(), "env_steps": col.steps, "tests": list(col.tests),
                        "episodes": list(col.episodes), "format": "dirl-rl-checkpoint-1", "algo": algo}
             save_checkpoint(rl / "latest.pt", state_d)
-            recent = [e["return"] for e in col.episodes[-10:]]
-            if recent and np.mean(recent) > state["best"]:
-                state["best"] = float(np.mean(recent))
-                save_checkpoint(rl / "best.pt", state_d)
         state["last_ck"] = time.time()
+
+    def evaluate(learner):
+        """A greedy test drive; the best one so far (laps, then the 3000-step return) is kept in
+        best.pt. Runs in the learner's thread, so the weights are those being tested."""
+        from dirl.il import evaluate_policy
+
+        ev = evaluate_policy(learner.policy(), cfg.track, cfg.reward, cfg.eval_steps, cfg.seed, laps=1)
+        ev = {k: v for k, v in ev.items() if k != "trajectory"}
+        col = holder["collector"]
+        score = (ev["laps"] >= 1, ev["return_3000"])
+        if state["best"] is None or score > state["best"]:
+            state["best"] = score
+            save_checkpoint(rl / "best.pt", {"learner": learner.state_dict_all(), "env_steps": col.steps,
+                                             "test": ev, "format": "dirl-rl-checkpoint-1", "algo": algo})
+        return ev
 
     def on_update(n, row):
         if tb is not None:
@@ -269,6 +287,9 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
 
     def on_start(learner, collector):
         holder["learner"], holder["collector"] = learner, collector
+        for t in collector.tests:  # resumed: best.pt holds the best of these
+            score = (t["laps"] >= 1, t["return_3000"])
+            state["best"] = score if state["best"] is None else max(state["best"], score)
 
     interrupted = {"flag": False}
 
@@ -283,13 +304,14 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     signal.signal(signal.SIGINT, on_sigint)
     try:
         res = train_ddpg(dcfg, il_net, progress=bar, on_update=on_update, should_stop=stop_requested,
-                         resume=resume, on_start=on_start)
+                         resume=resume, on_start=on_start, evaluate=evaluate)
     finally:
         signal.signal(signal.SIGINT, old)
     checkpoint()
     bar.close()
     write_csv(rl / "episodes.csv", res["episodes"])
     write_csv(rl / "updates.csv", res["updates"])
+    write_csv(rl / "tests.csv", res["evals"])
     if tb is not None:
         for e in res["episodes"]:
             tb.add_scalar("episode/return", e["return"], e["episode"])
@@ -311,17 +333,31 @@ def evaluate_stage(cfg: TrainConfig, run: Path, policies: dict, bar: Bar) -> dic
     return results
 
 
+def first_lap_test(tests: list[dict]) -> dict | None:
+    """The first greedy test drive that completed a lap (its training episodes and env steps)."""
+    return next((t for t in tests if int(t["laps"]) >= 1), None)
+
+
 def write_report(cfg: TrainConfig, run: Path, il_rounds, rl_res, evals, wall: dict) -> dict:
     import dirl
-    from dirl.report import (plot_learning_curves, plot_return_300, plot_speed_map, plot_trajectories,
-                             save_json, table)
+    from dirl.report import (
+        plot_learning_curves,
+        plot_return_300,
+        plot_speed_map,
+        plot_trajectories,
+        save_json,
+        table,
+    )
 
     rows = []
     for (t, name), ev in evals.items():
         rows.append({"track": t, "policy": name, "training episodes": len(rl_res["episodes"]) if (rl_res and name != "il") else 0,
                      "test steps": ev["steps"], "total reward": ev["return"], "return (300 steps)": ev["return_300"],
+                     "return (3000 steps)": ev["return_3000"],
                      "distance (m)": ev["distance_m"], "lap time (s)": ev["lap_time_s"],
                      "avg speed (km/h)": ev["avg_speed_kmh"], "mean abs(trackPos)": ev["mean_abs_trackpos"],
+                     "km/h in curves": ev["speed_curves_kmh"], "km/h on straights": ev["speed_straights_kmh"],
+                     "abs(trackPos) in curves": ev["abs_trackpos_curves"],
                      "track completed": "yes" if ev["laps"] >= 1 else f"no ({ev['failure']})"})
     plots = []
     if rl_res:
@@ -339,12 +375,14 @@ def write_report(cfg: TrainConfig, run: Path, il_rounds, rl_res, evals, wall: di
     summary = {"config": dataclasses.asdict(cfg), "evaluation": rows, "timing_s": wall,
                "il_rounds": il_rounds,
                "rl": None if not rl_res else {"env_steps": rl_res["env_steps"], "episodes": len(rl_res["episodes"]),
-                                               "env_steps_per_s": rl_res["env_steps_per_s"], "wall_s": rl_res["wall_s"]}}
+                                               "env_steps_per_s": rl_res["env_steps_per_s"], "wall_s": rl_res["wall_s"],
+                                               "first_lap_test": first_lap_test(rl_res["evals"]), "tests": rl_res["evals"]}}
     save_json(run / "summary.json", summary)
     np.savez(run / "trajectories.npz", **{name: ev["trajectory"] for (t, name), ev in evals.items() if t == cfg.track})
     save_json(run / "eval.json", {f"{t}|{n}": {k: v for k, v in ev.items() if k != "trajectory"} for (t, n), ev in evals.items()})
     cols = ["track", "policy", "training episodes", "test steps", "total reward", "return (300 steps)",
-            "distance (m)", "lap time (s)", "avg speed (km/h)", "mean abs(trackPos)", "track completed"]
+            "return (3000 steps)", "distance (m)", "lap time (s)", "avg speed (km/h)", "mean abs(trackPos)",
+            "km/h in curves", "km/h on straights", "abs(trackPos) in curves", "track completed"]
     md = [f"# {cfg.algo} on {cfg.track} (reward {cfg.reward}, seed {cfg.seed})", "",
           "## Test episodes (the paper's Table 7)", "", table(rows, cols), ""]
     if il_rounds:
@@ -353,8 +391,14 @@ def write_report(cfg: TrainConfig, run: Path, il_rounds, rl_res, evals, wall: di
                                                                "eval_failure", "selected"]), "",
                "The IL policy used afterwards is the selected round's (furthest test drive).", ""]
     if rl_res:
+        fl = first_lap_test(rl_res["evals"])
         md += [f"RL: {rl_res['env_steps']} env steps, {len(rl_res['episodes'])} episodes, "
-               f"{rl_res['env_steps_per_s']:.0f} env steps/s including learning.", ""]
+               f"{rl_res['env_steps_per_s']:.0f} env steps/s including learning (test drives excluded, "
+               f"{rl_res['eval_s']:.0f} s). First completed lap of a greedy test drive: "
+               + (f"after {fl['episodes']} training episodes ({fl['env_steps']} env steps)." if fl else "none."), "",
+               "## Greedy test drives during training", "",
+               table(rl_res["evals"], ["env_steps", "episodes", "distance_m", "laps", "lap_time_s", "return_300",
+                                       "return_3000", "avg_speed_kmh", "failure"]), ""]
     md += ["## Timing", "", table([{"stage": k, "seconds": v} for k, v in wall.items()], ["stage", "seconds"]), ""]
     md += ["## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots]
     (run / "report.md").write_text("\n".join(md) + "\n")
