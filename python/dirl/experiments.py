@@ -229,7 +229,8 @@ def _round_logger(what: str):
     return log
 
 
-def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path) -> Path:
+def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path,
+                 methods: tuple[str, ...] = ("dagger", "bc")) -> Path:
     import dataclasses
 
     from dirl.il import ILConfig, run_dagger
@@ -241,6 +242,8 @@ def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path) -> Path:
     for seed in range(seeds):
         for track in tracks:
             for method, beta0, decay in (("dagger", 0.5, 0.5), ("bc", 1.0, 1.0)):
+                if method not in methods:
+                    continue
                 cfg = ILConfig(track=track, seed=seed, beta0=beta0, beta_decay=decay)
                 if quick:
                     cfg = dataclasses.replace(cfg, labels=256, dagger_rounds=1, epochs=2, eval_steps=300)
@@ -266,6 +269,8 @@ def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path) -> Path:
     for seed in range(seeds):
         for track in tracks:
             d = {r["method"]: r for r in rows if r["track"] == track_label(track) and r["seed"] == seed}
+            if len(d) < 2:
+                continue
             key = lambda r: (r["laps"], r["distance (m)"])  # noqa: E731
             wins.append((track_label(track), seed, key(d["dagger"]) > key(d["bc"])))
     md = ["# DAgger against behavioural cloning, the same labels", "",
@@ -289,6 +294,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--tracks", default="", help="comma-separated tracks (default: g-track-1 or dirl-speedway, dirl-technical, dirl-spirals)")
     p.add_argument("--steps", type=int, default=0, help="RL steps per run (default: dirl.train's)")
+    p.add_argument("--methods", default="dagger,bc", help="il: dagger, bc or both")
     p.add_argument("--il-from", default="", help="paper: reuse the IL stages of an `il` experiment folder "
                    "(<dir>/<track>__dagger__<seed>/il.pt) where they exist")
     p.add_argument("--out", default="", help="output folder (default runs/experiments/paper__<timestamp>)")
@@ -300,7 +306,7 @@ def main(argv: list[str] | None = None) -> None:
     tracks = [t.strip() for t in a.tracks.split(",") if t.strip()] or default
     out = Path(a.out or f"runs/experiments/{a.experiment}__{time.strftime('%Y%m%d-%H%M%S')}")
     if a.experiment == "il":
-        path = run_il_study(tracks, a.seeds, a.quick, out)
+        path = run_il_study(tracks, a.seeds, a.quick, out, tuple(m.strip() for m in a.methods.split(",")))
     else:
         path = run_paper(tracks, a.seeds, a.quick, out, a.steps or None, a.progress, a.il_from)
     print(f"[dirl] experiment report: {path}")

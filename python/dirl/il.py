@@ -52,7 +52,11 @@ class ILConfig:
     perturb: float = 0.3
     """Random start perturbation in [0, 1] (offset and heading error)."""
     epochs: int = 8
-    """Passes over the aggregated data after each round."""
+    """Passes over the aggregated data after each round, up to `max_updates`."""
+    max_updates: int = 600
+    """At most this many gradient steps per round (0: no cap). The aggregate grows by `labels`
+    a round and the net is warm-started, so without a cap round k would cost k + 1 times round
+    0's training (18,000 labels x 8 epochs by round 5); with it each round costs about the same."""
     batch_size: int = 64
     lr: float = 1e-3
     device: str = "auto"
@@ -124,7 +128,8 @@ def collect(env: dirl.VecEnv, labels: int, beta: float, net: ILNet | None, devic
 
 def train(net: ILNet, images: np.ndarray, actions: np.ndarray, cfg: ILConfig, device: torch.device,
           rng: np.random.Generator, progress: Progress = _quiet) -> list[float]:
-    """Fits `net` to (images, actions) with MSE for `cfg.epochs` epochs; returns epoch losses."""
+    """Fits `net` to (images, actions) with MSE for `cfg.epochs` epochs or `cfg.max_updates`
+    gradient steps, whichever comes first; returns the epochs' mean losses."""
     net.train()
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     loss_fn = nn.MSELoss()
@@ -132,10 +137,17 @@ def train(net: ILNet, images: np.ndarray, actions: np.ndarray, cfg: ILConfig, de
     y_all = torch.from_numpy(actions)
     losses = []
     m = len(images)
+    updates = 0
     for epoch in range(cfg.epochs):
+        if cfg.max_updates and updates >= cfg.max_updates:
+            break
         perm = rng.permutation(m)
         total = 0.0
+        seen = 0
         for j in range(0, m, cfg.batch_size):
+            if cfg.max_updates and updates >= cfg.max_updates:
+                break
+            updates += 1
             idx = torch.from_numpy(perm[j:j + cfg.batch_size])
             x = x_all[idx].to(device)
             y = y_all[idx].to(device)
@@ -144,7 +156,8 @@ def train(net: ILNet, images: np.ndarray, actions: np.ndarray, cfg: ILConfig, de
             loss.backward()
             opt.step()
             total += loss.item() * len(idx)
-        losses.append(total / m)
+            seen += len(idx)
+        losses.append(total / max(1, seen))
         progress("train", {"epoch": epoch + 1, "of": cfg.epochs, "loss": losses[-1]})
     net.eval()
     return losses
@@ -257,7 +270,7 @@ def run_dagger(cfg: ILConfig, out_dir: Path | None = None, progress: Progress = 
         losses = train(net, images, actions, cfg, device, rng, progress)
         train_s = time.perf_counter() - t0
         ev = evaluate_policy(net_policy(net, device), cfg.track, cfg.reward, cfg.eval_steps, cfg.seed,
-                             cfg.image_size, progress=progress)
+                             cfg.image_size, horizon=0, progress=progress)
         cstats["new_labels"] = cstats.pop("labels")
         row = {"round": k, "beta": beta, "labels": len(actions), **cstats, "train_s": train_s,
                "loss": losses[-1], **{f"eval_{k2}": v for k2, v in ev.items() if k2 != "trajectory"}}

@@ -40,6 +40,7 @@ class TrainConfig:
     il_labels: int = field(default=3000, metadata={"help": "expert labels per IL round"})
     dagger_rounds: int = field(default=5, metadata={"help": "DAgger rounds after the demonstrations"})
     il_epochs: int = field(default=8, metadata={"help": "training epochs over the aggregate after each IL round"})
+    il_max_updates: int = field(default=600, metadata={"help": "at most this many gradient steps per IL round (0: no cap)"})
     episodes: int = field(default=0, metadata={"help": "stop RL after this many training episodes (0: use --steps)"})
     steps: int = field(default=40_000, metadata={"help": "RL environment steps (summed over cars)"})
     num_envs: int = field(default=4, metadata={"help": "cars collecting RL experience in parallel"})
@@ -51,9 +52,9 @@ class TrainConfig:
     eval_tracks: str = field(default="", metadata={"help": "comma-separated tracks to test on besides the training track"})
     eval_steps: int = field(default=6000, metadata={"help": "longest test episode (steps of 20 ms)"})
     eval_every: int = field(default=10_000, metadata={"help": "a greedy test drive every this many RL env steps, and one before learning (0: none)"})
-    critic_warmup: int = field(default=0, metadata={"help": "critic-only updates before the actor learns (DIRL)"})
+    critic_warmup: int = field(default=4000, metadata={"help": "critic-only updates before the actor learns (0: none)"})
     encoder_lr: float = field(default=0.0, metadata={"help": "fine-tune the IL encoder at this rate (0: frozen)"})
-    noise: float = field(default=1.0, metadata={"help": "initial scale of the OU exploration noise (falls to a tenth over the run)"})
+    noise: float = field(default=0.3, metadata={"help": "initial scale of the OU exploration noise (falls to a tenth over the run)"})
     actor_lr: float = field(default=1e-4, metadata={"help": "actor learning rate"})
     threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
     checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
@@ -210,7 +211,7 @@ def il_stage(cfg: TrainConfig, run: Path, bar: Bar):
         return net, ck.get("rounds", [])
     rounds = 0 if cfg.algo == "il" else cfg.dagger_rounds
     il_cfg = ILConfig(track=cfg.track, seed=cfg.seed, labels=cfg.il_labels, dagger_rounds=rounds,
-                      epochs=cfg.il_epochs, device=cfg.device, eval_steps=cfg.eval_steps, reward=cfg.reward)
+                      epochs=cfg.il_epochs, max_updates=cfg.il_max_updates, device=cfg.device, eval_steps=cfg.eval_steps, reward=cfg.reward)
     res = run_dagger(il_cfg, run / "il", progress=bar)
     write_csv(run / "il" / "dagger.csv", res["rounds"])
     return res["net"], res["rounds"]
