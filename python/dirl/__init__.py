@@ -5,6 +5,11 @@ import os as _os
 # Mesa's Vulkan device-select layer warns about XDG_RUNTIME_DIR on headless machines; there is
 # nothing to select here.
 _os.environ.setdefault("NODEVICE_SELECT", "1")
+# PyTorch's OpenMP threads spin while they wait for each other. When another process (or our own
+# collector thread) holds a core, a spinning thread waits for a descheduled one: one training
+# step of the IL net took 1.5 s with 2 threads against 0.2 s with 1 on a busy 2-core machine,
+# and 0.19 s with 2 threads that sleep instead. Takes effect if dirl is imported before torch.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from dirl._core import (  # noqa: E402
     BUILTIN_TRACKS,
