@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Sets up (scripts/setup.sh) and runs every test: the linters (clippy, ruff), the Rust crates'
-# tests, then pytest.
+# tests, loom, a bounded fuzzing run of the track parser, then pytest
+# (docs/reliability.md). DIRL_FUZZ_SECONDS sets the fuzzing time per target (default 60).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
@@ -8,12 +9,14 @@ DIRL_PROFILE=test bash scripts/setup.sh
 VENV="${DIRL_VENV:-$ROOT/.venv}"
 echo "[test] cargo clippy (warnings are errors)"
 cargo clippy --version >/dev/null 2>&1 || rustup component add clippy
-cargo clippy -q --workspace --all-targets -- -D warnings
+cargo clippy -q --workspace --all-targets -- -D warnings -W clippy::undocumented_unsafe_blocks
 echo "[test] ruff check"
 "$VENV/bin/ruff" check -q .
 echo "[test] cargo test"
 cargo test --release -q --workspace --exclude dirl-py
 echo "[test] loom model check of the replay ring"
 bash scripts/test-loom.sh -q
+echo "[test] fuzzing the track parser (cargo fuzz, ${DIRL_FUZZ_SECONDS:-60} s a target)"
+bash scripts/test-fuzz.sh
 echo "[test] pytest"
 "$VENV/bin/python" -m pytest -q "$@"

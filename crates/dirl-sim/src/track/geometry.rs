@@ -13,11 +13,14 @@
 //! joined by a cubic Hermite spline whose end tangents default to zero (`profil spline`) or a
 //! straight line (`profil linear`).
 
-use super::xml::{Profil, SegmentShape, SideSpec, TrackSpec};
+use super::xml::{MAX_HEIGHT, Profil, SegmentShape, SideSpec, TrackSpec};
 use crate::error::{Result, SimError};
 
 /// Most steps a whole track may have (bounds memory for hostile files).
 pub const MAX_STEPS: usize = 1_000_000;
+/// Longest track accepted (m). The longest real circuits are about 21 km; the station table
+/// has a pose every metre, so this bounds its memory (and that of meshes built from it).
+pub const MAX_TRACK_LENGTH: f64 = 100_000.0;
 
 /// One step of the centre line: a straight line or a circular arc of constant curvature.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -183,6 +186,12 @@ pub fn build(spec: &TrackSpec, source: &str) -> Result<Geometry> {
         let dz_e = bank_e.tan() * width / 2.0;
         let (zsl, zsr) = (zs + dz_s, zs - dz_s);
         let (zel_n, zer_n) = (ze + dz_e, ze - dz_e);
+        // Heights given are within +-MAX_HEIGHT; grades and banking may add to them, up to a
+        // point (beyond it, sums of huge values would lose all precision or overflow).
+        let highest = [zsl, zsr, zel_n, zer_n].iter().fold(0.0f64, |m, z| if z.is_nan() { f64::NAN } else { m.max(z.abs()) });
+        if highest.is_nan() || highest > 2.0 * MAX_HEIGHT {
+            return Err(err(format!("the road edges reach a height of {highest:?} m (more than {} m)", 2.0 * MAX_HEIGHT)));
+        }
 
         // Steps and tangents.
         let mut steps: usize = 1;
@@ -196,7 +205,7 @@ pub fn build(spec: &TrackSpec, source: &str) -> Result<Geometry> {
                     if lg > 0.0 {
                         let n = (length / lg).floor() + 1.0;
                         if n > MAX_STEPS as f64 {
-                            return Err(err(format!("{n} steps is more than {MAX_STEPS}")));
+                            return Err(err(format!("{n:?} steps is more than {MAX_STEPS}")));
                         }
                         steps = n as usize;
                     }
@@ -264,7 +273,7 @@ pub fn build(spec: &TrackSpec, source: &str) -> Result<Geometry> {
                 turn * (arc / steps as f64) / cur_length
             };
             if turn != 0.0 && (r.is_nan() || r <= 0.0) {
-                return Err(err(format!("spiral radius reaches {r} m")));
+                return Err(err(format!("spiral radius reaches {r:?} m")));
             }
             let p = Piece { s0: s_total, length: cur_length, x0: x, y0: y, heading0: heading, curvature, segment: index };
             let (nx, ny, nh) = p.at(cur_length);
@@ -278,6 +287,9 @@ pub fn build(spec: &TrackSpec, source: &str) -> Result<Geometry> {
             }
         }
         let seg_length = s_total - seg_s0;
+        if s_total.is_nan() || s_total > MAX_TRACK_LENGTH {
+            return Err(err(format!("the track is longer than {} km here ({s_total:?} m)", MAX_TRACK_LENGTH / 1000.0)));
+        }
         // Hermite tangents are given per metre in TORCS (T = tangent * length).
         segments.push(Segment {
             name: seg.name.clone(),

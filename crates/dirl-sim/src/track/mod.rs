@@ -126,11 +126,18 @@ impl Track {
             return Err(SimError::track(&source, format!("file is larger than {} MiB", xml::MAX_FILE_BYTES >> 20)));
         }
         let bytes = std::fs::read(path).map_err(|e| SimError::track(&source, format!("cannot read: {e}")))?;
+        Self::from_bytes(&bytes, &source)
+    }
+
+    /// Parses the bytes of a TORCS track file (what [`Track::load_file`] does once it has
+    /// read the file): any input gives a track or an error, never a panic (fuzzed, see
+    /// `fuzz/`). `source` names it in errors.
+    pub fn from_bytes(bytes: &[u8], source: &str) -> Result<Self> {
         if bytes.is_empty() {
-            return Err(SimError::track(&source, "file is empty"));
+            return Err(SimError::track(source, "file is empty"));
         }
-        let text = String::from_utf8(bytes).map_err(|_| SimError::track(&source, "not a text file (invalid UTF-8)"))?;
-        Self::from_xml(&text, &source)
+        let text = std::str::from_utf8(bytes).map_err(|_| SimError::track(source, "not a text file (invalid UTF-8)"))?;
+        Self::from_xml(text, source)
     }
 
     fn from_geometry(name: String, source: String, geometry: Geometry, curve_threshold: f64) -> Self {
@@ -219,9 +226,10 @@ impl Track {
         }
     }
 
-    /// Centre-line points (x, y, z) every `spacing` metres (at least 4 points).
+    /// Centre-line points (x, y, z) every `spacing` metres (at least 4 points; spacings
+    /// below 1 cm, NaN included, count as 1 cm).
     pub fn centerline(&self, spacing: f64) -> Vec<[f64; 3]> {
-        let n = ((self.length() / spacing.max(1e-3)).ceil() as usize).max(4);
+        let n = ((self.length() / spacing.max(0.01)).ceil() as usize).max(4);
         let ds = self.length() / n as f64;
         (0..n)
             .map(|i| {

@@ -13,6 +13,12 @@ use crate::error::{Result, SimError};
 /// Upper bounds that keep a hostile or broken file from exhausting memory or time.
 pub const MAX_FILE_BYTES: usize = 16 << 20;
 pub const MAX_SEGMENTS: usize = 20_000;
+/// Shortest segment (m): slopes are height differences divided by lengths.
+pub const MIN_SEGMENT_LENGTH: f64 = 0.001;
+/// Largest height of the road above or below the start (m), given or reached by grades.
+pub const MAX_HEIGHT: f64 = 10_000.0;
+/// Largest grade or elevation tangent (a fraction, dz/ds: 10 = 1000 %).
+pub const MAX_SLOPE: f64 = 10.0;
 const MAX_XML_NODES: u32 = 2_000_000;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -114,7 +120,11 @@ impl Ctx<'_> {
         }
         let unit = att.attribute("unit").unwrap_or("");
         let f = to_si_factor(unit).ok_or_else(|| self.err(format!("attnum \"{name}\" has an unknown unit {unit:?}")))?;
-        Ok(Some(v * f))
+        let si = v * f;
+        if !si.is_finite() {
+            return Err(self.err(format!("attnum \"{name}\" is out of range: {raw:?} {unit}")));
+        }
+        Ok(Some(si))
     }
 
     fn str_<'a>(&self, node: roxmltree::Node<'a, '_>, name: &str) -> Option<&'a str> {
@@ -132,7 +142,7 @@ impl Ctx<'_> {
         };
         for w in [spec.width, spec.start_width, spec.end_width].into_iter().flatten() {
             if !(0.0..=1000.0).contains(&w) {
-                return Err(self.err(format!("{name} width {w} m is out of range 0..1000")));
+                return Err(self.err(format!("{name} width {w:?} m is out of range 0..1000")));
             }
         }
         Ok(spec)
@@ -168,11 +178,11 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
     ctx.where_ = "Main Track".into();
     let width = ctx.num(main, "width")?.ok_or_else(|| ctx.err("no \"width\""))?;
     if !(1.0..=200.0).contains(&width) {
-        return Err(ctx.err(format!("width {width} m is out of range 1..200")));
+        return Err(ctx.err(format!("width {width:?} m is out of range 1..200")));
     }
     let profil_steps_length = ctx.num(main, "profil steps length")?.unwrap_or(0.0);
     if !(0.0..=1e5).contains(&profil_steps_length) {
-        return Err(ctx.err(format!("profil steps length {profil_steps_length} is out of range")));
+        return Err(ctx.err(format!("profil steps length {profil_steps_length:?} is out of range")));
     }
     let left_side = ctx.side(main, "Left Side")?;
     let right_side = ctx.side(main, "Right Side")?;
@@ -193,8 +203,8 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
         let shape = match kind {
             "str" => {
                 let length = ctx.num(seg, "lg")?.ok_or_else(|| ctx.err("straight without \"lg\""))?;
-                if !(length > 0.0 && length <= 1e5) {
-                    return Err(ctx.err(format!("length {length} m is out of range (0, 100000]")));
+                if !(MIN_SEGMENT_LENGTH..=1e5).contains(&length) {
+                    return Err(ctx.err(format!("length {length:?} m is out of range [{MIN_SEGMENT_LENGTH}, 100000]")));
                 }
                 SegmentShape::Straight { length }
             }
@@ -204,11 +214,15 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
                 let arc = ctx.num(seg, "arc")?.ok_or_else(|| ctx.err("curve without \"arc\""))?;
                 for (what, r) in [("radius", radius), ("end radius", end_radius)] {
                     if !(0.5..=1e5).contains(&r) {
-                        return Err(ctx.err(format!("{what} {r} m is out of range [0.5, 100000]")));
+                        return Err(ctx.err(format!("{what} {r:?} m is out of range [0.5, 100000]")));
                     }
                 }
                 if !(arc > 0.0 && arc <= 4.0 * std::f64::consts::TAU) {
-                    return Err(ctx.err(format!("arc {arc} rad is out of range (0, 8 pi]")));
+                    return Err(ctx.err(format!("arc {arc:?} rad is out of range (0, 8 pi]")));
+                }
+                let length = (radius + end_radius) / 2.0 * arc;
+                if length < MIN_SEGMENT_LENGTH {
+                    return Err(ctx.err(format!("the curve is {length:?} m long, less than {MIN_SEGMENT_LENGTH} m")));
                 }
                 let turn = if kind == "lft" { 1.0 } else { -1.0 };
                 SegmentShape::Curve { turn, radius, end_radius, arc }
@@ -224,7 +238,7 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
         if let Some(n) = profil_steps
             && !(1.0..=10_000.0).contains(&n)
         {
-            return Err(ctx.err(format!("profil steps {n} is out of range 1..10000")));
+            return Err(ctx.err(format!("profil steps {n:?} is out of range 1..10000")));
         }
         let spec = SegmentSpec {
             name,
@@ -252,14 +266,40 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
             left_barrier: ctx.barrier(seg, "Left Barrier"),
             right_barrier: ctx.barrier(seg, "Right Barrier"),
         };
-        for (what, z) in [("z start", spec.z_start), ("z end", spec.z_end)] {
-            if z.is_some_and(|z| z.abs() > 1e4) {
-                return Err(ctx.err(format!("{what} is out of range +-10000 m")));
+        let heights = [
+            ("z start", spec.z_start),
+            ("z end", spec.z_end),
+            ("z start left", spec.z_start_left),
+            ("z start right", spec.z_start_right),
+            ("z end left", spec.z_end_left),
+            ("z end right", spec.z_end_right),
+        ];
+        for (what, z) in heights {
+            if z.is_some_and(|z| z.abs() > MAX_HEIGHT) {
+                return Err(ctx.err(format!("{what} is out of range +-{MAX_HEIGHT} m")));
+            }
+        }
+        if let Some(g) = spec.grade
+            && g.abs() > MAX_SLOPE
+        {
+            return Err(ctx.err(format!("grade {g:?} is out of range +-{MAX_SLOPE} (a fraction: 1 = 100 %)")));
+        }
+        let tangents = [
+            ("profil start tangent", spec.tangent_start),
+            ("profil end tangent", spec.tangent_end),
+            ("profil start tangent left", spec.tangent_start_left),
+            ("profil end tangent left", spec.tangent_end_left),
+            ("profil start tangent right", spec.tangent_start_right),
+            ("profil end tangent right", spec.tangent_end_right),
+        ];
+        for (what, t) in tangents {
+            if t.is_some_and(|t| t.abs() > MAX_SLOPE) {
+                return Err(ctx.err(format!("{what} is out of range +-{MAX_SLOPE}")));
             }
         }
         for (what, b) in [("banking start", spec.banking_start), ("banking end", spec.banking_end)] {
             if b.is_some_and(|b| b.abs() >= 1.5) {
-                return Err(ctx.err(format!("{what} {} rad is out of range (-1.5, 1.5)", b.unwrap())));
+                return Err(ctx.err(format!("{what} {:?} rad is out of range (-1.5, 1.5)", b.unwrap())));
             }
         }
         segments.push(spec);
