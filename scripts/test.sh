@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Sets up (scripts/setup.sh) and runs every test: the linters (clippy, ruff), the Rust crates'
-# tests, loom, a bounded fuzzing run of the track parser, then pytest
+# tests, loom, a bounded fuzzing run of the track parser, Miri on the replay ring, then pytest
 # (docs/reliability.md). DIRL_FUZZ_SECONDS sets the fuzzing time per target (default 60).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -18,5 +18,7 @@ echo "[test] loom model check of the replay ring"
 bash scripts/test-loom.sh -q
 echo "[test] fuzzing the track parser (cargo fuzz, ${DIRL_FUZZ_SECONDS:-60} s a target)"
 bash scripts/test-fuzz.sh
+echo "[test] Miri on the replay ring"
+bash scripts/test-miri.sh
 echo "[test] pytest"
 "$VENV/bin/python" -m pytest -q "$@"

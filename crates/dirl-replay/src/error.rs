@@ -16,7 +16,12 @@ pub enum ReplayError {
     /// Invalid constructor arguments.
     #[error("{0}")]
     Config(String),
-    /// `sample` on a ring that holds no complete transition.
+    /// `sample` on a ring that holds no complete transition. While several writers insert
+    /// into a ring that they lap (capacity not much above the slots of their concurrent
+    /// batches), `len()` can read 0 for a moment and `sample` return this although complete
+    /// transitions exist: a writer accounts for the transitions it evicted before their own
+    /// writer has accounted for writing them (found by Miri, tests/miri.rs). Transient, like
+    /// `Starved`; it cannot happen with a single writer or once inserts stop.
     #[error("cannot sample from an empty replay ring (len() == 0)")]
     Empty,
     /// Rejection sampling gave up (only possible when nearly every slot is a ghost or

@@ -161,8 +161,9 @@ const CHUNK: usize = 1;
 #[cfg(not(loom))]
 const TOUCH_ALL_MAX_WORDS: usize = 512;
 /// Batches of at least this many frame bytes (obs + next_obs) are gathered on two threads.
+/// Under Miri a small batch takes that path too, so that Miri checks it in reasonable time.
 #[cfg(not(loom))]
-const PARALLEL_MIN_BYTES: usize = 1 << 20;
+const PARALLEL_MIN_BYTES: usize = if cfg!(miri) { 1 << 10 } else { 1 << 20 };
 
 /// A fixed-capacity, lock-free ring of transitions. See the crate docs for the layout and
 /// the protocol.
