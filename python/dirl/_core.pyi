@@ -134,3 +134,9 @@ class ReplayRing:
     @property
     def slots_written(self) -> int: ...
     def __repr__(self) -> str: ...
+
+def _debug_panic(where: str) -> None:
+    """For tests only: panics inside Rust, ``where`` = "here" (GIL held), "detached" (GIL
+    released), "pool" (a rayon worker thread, as in VecEnv.step) or "global" (rayon's global
+    pool, as in ReplayRing.sample). Raises ``pyo3_runtime.PanicException``, a
+    ``BaseException``: the interpreter and every object stay usable."""

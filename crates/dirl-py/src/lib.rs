@@ -3,6 +3,7 @@
 
 use pyo3::prelude::*;
 
+mod debug;
 mod errors;
 mod replay;
 mod sim;
@@ -12,5 +13,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     sim::register(m)?;
     replay::register(m)?;
+    debug::register(m)?;
     Ok(())
 }
