@@ -87,7 +87,31 @@ def test_reset_with_the_same_seed_twice_gives_the_same_episode():
     env.reset(seed=9)
     b = expert_rollout(env, 100)
     for x, y in zip(a, b, strict=True):
+        for u, v in zip(x, y, strict=True):  # sensors, rewards, terminated, truncated
+            np.testing.assert_array_equal(u, v)
+
+
+def test_gym_env_reset_with_the_same_seed_twice_gives_the_same_episode():
+    """dirl.make (images on): the same seed and actions give bit-identical images, sensors,
+    rewards, flags and infos; another seed starts elsewhere (random_start)."""
+    env = dirl.make("dirl-spirals", random_start=True, perturb=0.5)
+
+    def episode(seed, steps=40):
+        obs, info = env.reset(seed=seed)
+        rng = np.random.default_rng(0)
+        out = [(obs["image"], obs["sensors"], info)]
+        for _ in range(steps):
+            action = (env.expert_action() + rng.normal(0, 0.2, 3)).astype(np.float32)
+            obs, r, term, trunc, info = env.step(action)
+            out.append((obs["image"], obs["sensors"], (r, term, trunc, info)))
+        return out
+
+    a, b, c = episode(5), episode(5), episode(6)
+    for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x[0], y[0])
+        np.testing.assert_array_equal(x[1], y[1])
+        assert x[2] == y[2]
+    assert not np.array_equal(a[0][1], c[0][1]) and not np.array_equal(a[0][0], c[0][0])
 
 
 def test_actions_are_clipped_to_their_ranges():
