@@ -394,6 +394,21 @@ mod tests {
     }
 
     #[test]
+    fn xinclude_is_not_processed() {
+        // A file that XInclude would pull in as more segments: the parser never opens it.
+        let dir = std::env::temp_dir().join(format!("dirl-xinclude-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let extra = dir.join("more.xml");
+        std::fs::write(&extra, r#"<section name="b"><attstr name="type" val="str"/><attnum name="lg" val="50"/></section>"#)
+            .unwrap();
+        let seg = r#"<section name="a"><attstr name="type" val="str"/><attnum name="lg" val="100"/></section>"#;
+        let text = wrap(&format!(r#"{seg}<xi:include xmlns:xi="http://www.w3.org/2001/XInclude" href="{}"/>"#, extra.display()));
+        let spec = parse_track_xml(&text, "xi.xml").unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(spec.segments.len(), 1);
+    }
+
+    #[test]
     fn entity_expansion_bombs_are_refused() {
         let mut dtd = String::from("<!ENTITY a0 \"xxxxxxxxxx\">\n");
         for i in 1..12 {
