@@ -20,7 +20,7 @@ SAN="${DIRL_FUZZ_SANITIZER:-none}"
 TARGET_DIR="${DIRL_FUZZ_TARGET_DIR:-$ROOT/fuzz/target}"
 log() { printf '[test-fuzz] %s\n' "$*"; }
 
-if ! rustup toolchain list | grep -q '^nightly'; then
+if ! rustup toolchain list | grep '^nightly' >/dev/null; then
     log "installing the nightly toolchain (minimal profile)"
     rustup toolchain install nightly --profile minimal
 fi
@@ -58,7 +58,7 @@ for target in track_xml track_segments; do
         status=1
         # The fuzzer's report: the panic message and the top of the stack, what kind of
         # failure it was (deadly signal, timeout, out-of-memory), where the input went.
-        grep -A 12 -E "panicked at|ERROR: libFuzzer|memory allocation of" "$work/$target.log" | cut -c1-400 | head -n 40 >&2
+        grep -A 12 -E "panicked at|ERROR: libFuzzer|memory allocation of" "$work/$target.log" | cut -c1-400 | head -n 40 >&2 || true
         grep -E "^SUMMARY|Test unit written to" "$work/$target.log" | cut -c1-400 >&2 || true
         log "$target: FAILED (input saved under fuzz/artifacts/$target/)" >&2
     fi

@@ -28,12 +28,12 @@ unavailable() {
     exit 0
 }
 
-if ! rustup toolchain list | grep -q '^nightly'; then
+if ! rustup toolchain list | grep '^nightly' >/dev/null; then
     log "installing the nightly toolchain (minimal profile)"
     rustup toolchain install nightly --profile minimal || unavailable "cannot install the nightly toolchain"
 fi
 if ! cargo +nightly miri --version >/dev/null 2>&1 \
-    || ! rustup component list --toolchain nightly --installed 2>/dev/null | grep -q '^rust-src'; then
+    || ! rustup component list --toolchain nightly --installed 2>/dev/null | grep '^rust-src' >/dev/null; then
     log "installing miri and rust-src for nightly"
     rustup component add --toolchain nightly miri rust-src \
         || unavailable "rustup cannot install miri and rust-src for nightly (this nightly may lack miri, or the component server is unreachable)"
