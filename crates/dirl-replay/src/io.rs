@@ -9,7 +9,9 @@ use crate::ring::{ObsDtype, ReplayRing};
 use crate::sync::{Ordering, backoff, fence};
 
 const MAGIC: &[u8; 8] = b"DIRLRING";
-const VERSION: u32 = 1;
+/// Version 2: a slot never written (sequence number 0) is stored as its sequence number alone,
+/// so a ring saved early in training is as big as what it holds, not as its capacity.
+const VERSION: u32 = 2;
 
 fn rd_u64(r: &mut impl Read) -> Result<u64> {
     let mut b = [0u8; 8];
@@ -23,7 +25,7 @@ fn rd_usize(r: &mut impl Read, what: &str) -> Result<usize> {
 }
 
 impl ReplayRing {
-    /// Writes the ring (every slot, the cursor, the sampling generator's state) to `path`.
+    /// Writes the ring (every written slot, the cursor, the sampling generator's state) to `path`.
     /// Each slot is copied under its sequence number, so concurrent inserts cannot produce a
     /// torn slot, but the file is only a consistent snapshot if nothing is inserted while it
     /// is written. Lanes are not saved: after `load`, each env's first `obs` is stored again.
@@ -56,6 +58,9 @@ impl ReplayRing {
                     continue;
                 }
                 buf[..8].copy_from_slice(&s1.to_le_bytes());
+                if s1 == 0 {
+                    break; // never written: nothing to copy (a writer now would make it odd first)
+                }
                 for (k, x) in words.iter().enumerate() {
                     buf[8 + 8 * k..16 + 8 * k].copy_from_slice(&x.load(Ordering::Relaxed).to_le_bytes());
                 }
@@ -64,7 +69,8 @@ impl ReplayRing {
                     break;
                 }
             }
-            w.write_all(&buf)?;
+            let len = if u64::from_le_bytes(buf[..8].try_into().expect("8 bytes")) == 0 { 8 } else { buf.len() };
+            w.write_all(&buf[..len])?;
         }
         w.flush()?;
         Ok(())
@@ -83,8 +89,8 @@ impl ReplayRing {
         let mut v = [0u8; 4];
         r.read_exact(&mut v)?;
         let version = u32::from_le_bytes(v);
-        if version != VERSION {
-            return Err(bad(&format!("saved with format version {version}, this build reads {VERSION}")));
+        if version != VERSION && version != 1 {
+            return Err(bad(&format!("saved with format version {version}, this build reads 1 and {VERSION}")));
         }
         let mut code = [0u8; 1];
         r.read_exact(&mut code)?;
@@ -114,12 +120,16 @@ impl ReplayRing {
         let mut b8 = [0u8; 8];
         for pos in 0..capacity {
             let seq = ring.seq(pos);
-            r.read_exact(&mut buf).map_err(|_| bad("truncated file"))?;
+            r.read_exact(&mut buf[..8]).map_err(|_| bad("truncated file"))?;
             b8.copy_from_slice(&buf[..8]);
             let s = u64::from_le_bytes(b8);
             if s & 1 == 1 || s > 2 * cursor {
                 return Err(bad("corrupt slot sequence number"));
             }
+            if s == 0 && version >= 2 {
+                continue; // never written: the new ring's slot is already empty
+            }
+            r.read_exact(&mut buf[8..]).map_err(|_| bad("truncated file"))?;
             seq.store(s, Ordering::Relaxed);
             for (k, x) in ring.slot(pos).iter().enumerate() {
                 b8.copy_from_slice(&buf[8 + 8 * k..16 + 8 * k]);

@@ -85,10 +85,11 @@
 //!
 //! # File format (`save` / `load`)
 //!
-//! Little-endian: `b"DIRLRING"`, `u32` version (1), `u8` dtype (1 = uint8, 2 = float32),
+//! Little-endian: `b"DIRLRING"`, `u32` version (2), `u8` dtype (1 = uint8, 2 = float32),
 //! `u64` capacity, action_dim, seed, ndim, `ndim` x `u64` shape, the generator (`[u8; 32]`
 //! seed, `u64` stream, `u128` word position), `u64` cursor, `u64` len, then per slot its
-//! `u64` sequence number and its words (metadata then frame, frame bytes in native order).
+//! `u64` sequence number and, unless that is 0 (never written), its words (metadata then
+//! frame, frame bytes in native order).
 //!
 //! # Example
 //!

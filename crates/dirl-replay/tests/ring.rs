@@ -172,6 +172,37 @@ fn save_and_load_round_trip() {
 }
 
 #[test]
+fn a_partly_filled_ring_saves_only_what_it_holds() {
+    let flen = 75;
+    let (big, small) = (ReplayRing::new(1000, &[3, 5, 5], ObsDtype::U8, 3, 4).unwrap(), ReplayRing::new(1000, &[3, 5, 5], ObsDtype::U8, 3, 4).unwrap());
+    let (mut la, mut lb) = (Lane::new(), Lane::new());
+    for t in 0..400 {
+        insert_step(&big, &mut la, 0, 2, t, flen); // 800 transitions
+    }
+    for t in 0..10 {
+        insert_step(&small, &mut lb, 0, 2, t, flen); // 20 transitions
+    }
+    let dir = std::env::temp_dir().join(format!("dirl-replay-partial-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (pb, ps) = (dir.join("big.bin"), dir.join("small.bin"));
+    big.save(&pb).unwrap();
+    small.save(&ps).unwrap();
+    let (nb, ns) = (std::fs::metadata(&pb).unwrap().len(), std::fs::metadata(&ps).unwrap().len());
+    assert!(ns * 10 < nb, "a 2 % full ring wrote {ns} bytes, a 80 % full one {nb}");
+    let back = ReplayRing::load(&ps).unwrap();
+    assert_eq!(back.len(), small.len());
+    let (a, b) = (sample_check(&small, 200, flen), sample_check(&back, 200, flen));
+    assert_eq!((a.idx, a.obs, a.next), (b.idx, b.obs, b.next));
+    // A file cut anywhere is refused, never half loaded.
+    let bytes = std::fs::read(&ps).unwrap();
+    for cut in [bytes.len() - 1, bytes.len() / 2, 100] {
+        std::fs::write(dir.join("cut.bin"), &bytes[..cut]).unwrap();
+        assert!(ReplayRing::load(dir.join("cut.bin")).is_err(), "cut at {cut}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn bad_input_is_an_error_not_a_panic() {
     let ring = ReplayRing::new(4, &[2], ObsDtype::F32, 3, 0).unwrap();
     let mut lane = Lane::new();
