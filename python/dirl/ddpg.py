@@ -76,6 +76,9 @@ class DDPGConfig:
     """Gradient updates per environment step (per car)."""
     critic_warmup_steps: int = 0
     """Updates of the critic alone (actor frozen) before the actor learns."""
+    reward_scale: float = 1.0
+    """The learner's rewards are the env's times this (the ring and every log keep the env's):
+    eq7 pays ~100 a step at speed, so Q ~ 100 / (1 - gamma) = 10^4 unscaled."""
     noise_start: float = 1.0
     noise_end: float = 0.1
     noise_decay_steps: int = 20_000
@@ -264,7 +267,7 @@ class Learner:
             batch = {
                 "obs": torch.from_numpy(b["obs"]).to(self.device),
                 "actions": torch.from_numpy(b["actions"]).to(self.device),
-                "rewards": torch.from_numpy(b["rewards"]).to(self.device),
+                "rewards": torch.from_numpy(b["rewards"] * np.float32(self.cfg.reward_scale)).to(self.device),
                 "next_obs": torch.from_numpy(b["next_obs"]).to(self.device),
                 "terminated": torch.from_numpy(b["terminated"].astype(np.float32)).to(self.device),
             }

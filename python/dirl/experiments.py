@@ -63,8 +63,11 @@ def first_lap_episodes(summary: dict) -> int | None:
     return None if fl is None else int(fl["episodes"])
 
 
+PAPER_ALGOS = ("ddpg", "amddpg", "dirl")
+
+
 def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int | None, progress: bool,
-              il_from: str = "") -> Path:
+              il_from: str = "", algos: tuple[str, ...] = PAPER_ALGOS) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results: dict = {}
@@ -79,8 +82,8 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
                 il_cfg["il_checkpoint"] = str(reuse)
             il = T.run(T.apply(T.TrainConfig(), il_cfg))
             il_ck = il_cfg.get("il_checkpoint") or str(Path(il["run_dir"]) / "il" / "il.pt")
-            jobs = [("ddpg", "eq7"), ("amddpg", "eq7"), ("dirl", "eq7")]
-            if ti == 0:
+            jobs = [(a, "eq7") for a in PAPER_ALGOS if a in algos]
+            if ti == 0 and "dirl" in algos:
                 jobs += [("dirl", "eq6"), ("dirl", "eq6-limit50")]
             results[(seed, track, "il", "eq7")] = il
             for algo, reward in jobs:
@@ -230,7 +233,7 @@ def _round_logger(what: str):
 
 
 def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path,
-                 methods: tuple[str, ...] = ("dagger", "bc")) -> Path:
+                 methods: tuple[str, ...] = ("dagger", "bc"), **il_options) -> Path:
     import dataclasses
 
     from dirl.il import ILConfig, run_dagger
@@ -244,7 +247,7 @@ def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path,
             for method, beta0, decay in (("dagger", 0.5, 0.5), ("bc", 1.0, 1.0)):
                 if method not in methods:
                     continue
-                cfg = ILConfig(track=track, seed=seed, beta0=beta0, beta_decay=decay)
+                cfg = ILConfig(track=track, seed=seed, beta0=beta0, beta_decay=decay, **il_options)
                 if quick:
                     cfg = dataclasses.replace(cfg, labels=256, dagger_rounds=1, epochs=2, eval_steps=300)
                 t1 = time.perf_counter()
@@ -295,6 +298,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--tracks", default="", help="comma-separated tracks (default: g-track-1 or dirl-speedway, dirl-technical, dirl-spirals)")
     p.add_argument("--steps", type=int, default=0, help="RL steps per run (default: dirl.train's)")
     p.add_argument("--methods", default="dagger,bc", help="il: dagger, bc or both")
+    p.add_argument("--dagger-rounds", type=int, default=None, help="il: rounds after the demonstrations (default 5)")
+    p.add_argument("--expert-speed", type=float, default=None, help="il: the demonstrator's fraction of the expert's speed (default 0.7)")
+    p.add_argument("--algos", default=",".join(PAPER_ALGOS), help="paper: the RL algorithms to run besides IL")
     p.add_argument("--il-from", default="", help="paper: reuse the IL stages of an `il` experiment folder "
                    "(<dir>/<track>__dagger__<seed>/il.pt) where they exist")
     p.add_argument("--out", default="", help="output folder (default runs/experiments/paper__<timestamp>)")
@@ -306,9 +312,13 @@ def main(argv: list[str] | None = None) -> None:
     tracks = [t.strip() for t in a.tracks.split(",") if t.strip()] or default
     out = Path(a.out or f"runs/experiments/{a.experiment}__{time.strftime('%Y%m%d-%H%M%S')}")
     if a.experiment == "il":
-        path = run_il_study(tracks, a.seeds, a.quick, out, tuple(m.strip() for m in a.methods.split(",")))
+        opts = {k: v for k, v in (("dagger_rounds", a.dagger_rounds), ("expert_speed", a.expert_speed)) if v is not None}
+        path = run_il_study(tracks, a.seeds, a.quick, out, tuple(m.strip() for m in a.methods.split(",")), **opts)
     else:
-        path = run_paper(tracks, a.seeds, a.quick, out, a.steps or None, a.progress, a.il_from)
+        algos = tuple(x.strip() for x in a.algos.split(",") if x.strip())
+        if unknown := [x for x in algos if x not in PAPER_ALGOS]:
+            p.error(f"--algos: unknown {', '.join(unknown)}; expected some of {', '.join(PAPER_ALGOS)}")
+        path = run_paper(tracks, a.seeds, a.quick, out, a.steps or None, a.progress, a.il_from, algos)
     print(f"[dirl] experiment report: {path}")
 
 

@@ -56,6 +56,7 @@ class TrainConfig:
     encoder_lr: float = field(default=0.0, metadata={"help": "fine-tune the IL encoder at this rate (0: frozen)"})
     noise: float = field(default=0.3, metadata={"help": "initial scale of the OU exploration noise (falls to a tenth over the run)"})
     actor_lr: float = field(default=1e-4, metadata={"help": "actor learning rate"})
+    reward_scale: float = field(default=1.0, metadata={"help": "the learner's rewards are the env's times this (logs keep the env's)"})
     threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
     checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
     quick: bool = field(default=False, metadata={"help": "the same code on tiny budgets (smoke tests)"})
@@ -63,7 +64,8 @@ class TrainConfig:
     eval_il: bool = field(default=True, metadata={"help": "also test the IL policy (for IL-vs-RL comparisons)"})
 
 
-QUICK = {"il_labels": 256, "dagger_rounds": 1, "il_epochs": 2, "steps": 600, "eval_steps": 300, "eval_every": 300}
+QUICK = {"il_labels": 256, "dagger_rounds": 1, "il_epochs": 2, "steps": 600, "eval_steps": 300, "eval_every": 300,
+         "critic_warmup": 100}
 
 
 def parse_args(argv: list[str] | None = None) -> TrainConfig:
@@ -229,9 +231,10 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
                       episodes=cfg.episodes, critic_warmup_steps=cfg.critic_warmup, encoder_lr=cfg.encoder_lr,
                       threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps),
                       noise_start=cfg.noise, noise_end=0.1 * cfg.noise, actor_lr=cfg.actor_lr,
-                      eval_every_steps=cfg.eval_every)
+                      eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale)
     if cfg.quick:
-        dcfg = dataclasses.replace(dcfg, warmup_steps=100, buffer_size=5000, max_episode_steps=300)
+        # Episodes of 100 steps, so that some finish (and the learning curve has points) in 600.
+        dcfg = dataclasses.replace(dcfg, warmup_steps=100, buffer_size=5000, max_episode_steps=100)
     rl = run / "rl"
     rl.mkdir(parents=True, exist_ok=True)
     resume = None
