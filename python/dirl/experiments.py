@@ -184,7 +184,11 @@ def paper_claims(results, tracks, lap_eps, r300m, r3000m) -> list[dict]:
         de = [x for x in lap_eps.get((t, "dirl"), []) if x is not None]
         dm = float(np.mean(de)) if de else None
         for base in ("ddpg", "amddpg"):
-            be = [x for x in lap_eps.get((t, base), []) if x is not None]
+            if (t, base) not in lap_eps or (t, "dirl") not in lap_eps:
+                parts.append(f"{track_label(t)}: {base} or DIRL not run")
+                holds.append(False)
+                continue
+            be = [x for x in lap_eps[(t, base)] if x is not None]
             bm = float(np.mean(be)) if be else None
             fmt = lambda m: "never" if m is None else f"{m:g}"  # noqa: E731
             parts.append(f"{track_label(t)}: DIRL {fmt(dm)} vs {base} {fmt(bm)}")
