@@ -194,3 +194,35 @@ def test_pick_device():
     assert pick_device("auto").type in ("cpu", "cuda")
     with pytest.raises(ValueError):
         pick_device("tpu9")
+
+
+def test_a_corrupt_newest_checkpoint_generation_falls_back_to_the_previous_one(tmp_path):
+    from dirl.storage import CorruptFileError, load_generation, save_generation
+
+    def writer(payload):
+        return lambda p: open(p, "wb").write(payload)
+
+    logs = []
+    assert load_generation(tmp_path, logs.append) is None  # nothing saved yet: a fresh start
+    save_generation(tmp_path, {"env_steps": 100}, writer(b"ring at 100"))
+    save_generation(tmp_path, {"env_steps": 200}, writer(b"ring at 200"))
+    ck, rb = load_generation(tmp_path, logs.append)
+    assert (ck["env_steps"], rb.read_bytes()) == (200, b"ring at 200") and not logs
+    # A torn replay file: the newest checkpoint's digest no longer matches, so generation 100.
+    (tmp_path / "replay.bin").write_bytes(b"ring at 2")
+    ck, rb = load_generation(tmp_path, logs.append)
+    assert (ck["env_steps"], rb.read_bytes()) == (100, b"ring at 100")
+    assert "latest.pt" in logs[-1] and "digest" in logs[-1]
+    # Saving over a bad newest generation keeps the good previous one.
+    save_generation(tmp_path, {"env_steps": 300}, writer(b"ring at 300"))
+    assert load_generation(tmp_path, logs.append)[0]["env_steps"] == 300
+    # A corrupt newest checkpoint: the same fallback, with the reason.
+    save_generation(tmp_path, {"env_steps": 400}, writer(b"ring at 400"))
+    (tmp_path / "latest.pt").write_bytes(b"\x80\x04garbage")
+    ck, rb = load_generation(tmp_path, logs.append)
+    assert (ck["env_steps"], rb.read_bytes()) == (300, b"ring at 300")
+    assert "checksum" in logs[-1]
+    # Both generations bad: a clear error, not a silent fresh start.
+    (tmp_path / "replay.previous.bin").write_bytes(b"")
+    with pytest.raises(CorruptFileError, match="no checkpoint generation"):
+        load_generation(tmp_path, logs.append)

@@ -5,6 +5,10 @@
   with `torch.load(weights_only=True)` (no pickle of arbitrary objects), and a SHA-256 of the
   file in `<path>.sha256` checked on load (`CorruptFileError` when it does not match).
 - Datasets: `.npz` (numpy, `allow_pickle=False`) with their metadata as JSON inside.
+- Files written by other code (the replay ring's `save(path)`): `save_file_checked`.
+- Training checkpoints come in two generations (`save_generation` / `load_generation`): the
+  newest and the one before it, each checkpoint naming the SHA-256 of its replay file, so a
+  corrupt or torn newest generation falls back to the previous good one.
 """
 from __future__ import annotations
 
@@ -58,6 +62,86 @@ def save_checked(path: str | os.PathLike, data: bytes) -> Path:
     digest = hashlib.sha256(data).hexdigest()
     atomic_write(str(path) + ".sha256", lambda f: f.write(digest.encode()))
     return path
+
+
+def save_file_checked(path: str | os.PathLike, write_path: Callable[[str], None]) -> str:
+    """`write_path(tmp)` writes a file; it is fsynced, renamed to `path` and given a SHA-256
+    sidecar. Returns the digest."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        write_path(str(tmp))
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        digest = _sha256(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    atomic_write(str(path) + ".sha256", lambda f: f.write(digest.encode()))
+    return digest
+
+
+def _rename_checked(src: Path, dst: Path) -> None:
+    for suffix in ("", ".sha256"):
+        a, b = Path(str(src) + suffix), Path(str(dst) + suffix)
+        if a.is_file():
+            os.replace(a, b)
+
+
+def _looks_complete(ck_path: Path, replay_path: Path) -> bool:
+    """The checkpoint matches its checksum and names the digest in the replay file's sidecar
+    (the replay file itself is not re-hashed here: that is done when resuming)."""
+    side = Path(str(replay_path) + ".sha256")
+    try:
+        ck = load_checkpoint(ck_path)
+        return side.is_file() and side.read_text().strip() == ck.get("replay_sha256")
+    except (CorruptFileError, OSError):
+        return False
+
+
+GENERATIONS = (("latest.pt", "replay.bin"), ("previous.pt", "replay.previous.bin"))
+"""(checkpoint, replay file) names of the newest generation and of the one before it."""
+
+
+def save_generation(folder: str | os.PathLike, state: dict, write_replay: Callable[[str], None]) -> None:
+    """Moves the newest generation to `previous`, then writes the replay file and a checkpoint
+    of `state` that records the replay file's digest. A crash at any point leaves at least one
+    complete generation (a checkpoint whose replay file has the digest it names)."""
+    folder = Path(folder)
+    (new_ck, new_rb), (old_ck, old_rb) = GENERATIONS
+    if _looks_complete(folder / new_ck, folder / new_rb):  # a bad newest never replaces a good previous
+        _rename_checked(folder / new_rb, folder / old_rb)
+        _rename_checked(folder / new_ck, folder / old_ck)
+    digest = save_file_checked(folder / new_rb, write_replay)
+    save_checkpoint(folder / new_ck, {**state, "replay_sha256": digest})
+
+
+def load_generation(folder: str | os.PathLike, log: Callable[[str], None] = print) -> tuple[dict, Path] | None:
+    """The newest complete, uncorrupted generation in `folder`: (checkpoint, its replay file),
+    or None when there is none. Says (through `log`) what it skipped and why."""
+    folder = Path(folder)
+    replays = [folder / rb for _, rb in GENERATIONS if (folder / rb).is_file()]
+    found_any = False
+    for ck_name, _ in GENERATIONS:
+        path = folder / ck_name
+        if not path.is_file():
+            continue
+        found_any = True
+        try:
+            ck = load_checkpoint(path)
+        except (CorruptFileError, OSError) as e:
+            log(f"[dirl] skipping {path}: {e}")
+            continue
+        want = ck.get("replay_sha256")
+        for rb in replays:
+            side = Path(str(rb) + ".sha256")
+            if side.is_file() and side.read_text().strip() == want and _sha256(rb) == want:
+                return ck, rb
+        log(f"[dirl] skipping {path}: no replay file with the digest it names (truncated or corrupt)")
+    if found_any:
+        raise CorruptFileError(f"{folder}: no checkpoint generation is complete and uncorrupted")
+    return None
 
 
 def verify(path: str | os.PathLike) -> None:

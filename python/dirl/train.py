@@ -6,7 +6,8 @@ network with DAgger, split it, fine-tune with DDPG (DIRL), evaluate, and write a
 
     config.json          the resolved configuration
     il/                  dataset.npz (images, expert actions, metadata), il.pt, dagger.csv
-    rl/                  episodes.csv, updates.csv, latest.pt, best.pt, replay.bin
+    rl/                  episodes.csv, updates.csv, latest.pt + replay.bin (and the generation
+                         before them: previous.pt + replay.previous.bin), best.pt, tests.csv
     tb/                  TensorBoard scalars
     eval.json, summary.json, report.md, *.png
 
@@ -223,7 +224,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     import dirl
     from dirl.ddpg import DDPGConfig, train_ddpg
     from dirl.report import write_csv
-    from dirl.storage import load_checkpoint, save_checkpoint
+    from dirl.storage import load_generation, save_checkpoint, save_generation
 
     algo = "ddpg" if cfg.algo == "ddpg" else cfg.algo
     dcfg = DDPGConfig(algo=algo, track=cfg.track, reward=cfg.reward, seed=cfg.seed, device=cfg.device,
@@ -238,10 +239,11 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     rl = run / "rl"
     rl.mkdir(parents=True, exist_ok=True)
     resume = None
-    if (rl / "latest.pt").is_file() and (rl / "replay.bin").is_file():
-        ck = load_checkpoint(rl / "latest.pt")
+    found = load_generation(rl, bar.log)
+    if found is not None:
+        ck, replay_path = found
         resume = {"learner": ck["learner"], "env_steps": ck["env_steps"], "episodes": ck["episodes"],
-                  "tests": ck.get("tests", []), "ring": dirl.ReplayRing.load(str(rl / "replay.bin"))}
+                  "tests": ck.get("tests", []), "ring": dirl.ReplayRing.load(str(replay_path))}
         bar.log(f"[rl] resuming at {ck['env_steps']} env steps, {len(ck['episodes'])} episodes")
     tb = None
     try:
@@ -258,12 +260,9 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
         if learner is None:
             return
         with col.step_lock:
-            tmp = rl / ".replay.bin.tmp"
-            col.ring.save(str(tmp))
-            os.replace(tmp, rl / "replay.bin")
             state_d = {"learner": learner.state_dict_all(), "env_steps": col.steps, "tests": list(col.tests),
                        "episodes": list(col.episodes), "format": "dirl-rl-checkpoint-1", "algo": algo}
-            save_checkpoint(rl / "latest.pt", state_d)
+            save_generation(rl, state_d, col.ring.save)
         state["last_ck"] = time.time()
 
     def evaluate(learner):
