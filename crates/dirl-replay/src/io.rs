@@ -51,7 +51,7 @@ impl ReplayRing {
         let mut buf = vec![0u8; (stride + 1) * 8];
         for pos in 0..self.capacity() {
             let (seq, words) = (self.seq(pos), self.slot(pos));
-            loop {
+            let written = loop {
                 let s1 = seq.load(Ordering::Acquire);
                 if s1 & 1 == 1 {
                     backoff();
@@ -59,18 +59,17 @@ impl ReplayRing {
                 }
                 buf[..8].copy_from_slice(&s1.to_le_bytes());
                 if s1 == 0 {
-                    break; // never written: nothing to copy (a writer now would make it odd first)
+                    break 8; // never written: nothing to copy (a writer now would make it odd first)
                 }
                 for (k, x) in words.iter().enumerate() {
                     buf[8 + 8 * k..16 + 8 * k].copy_from_slice(&x.load(Ordering::Relaxed).to_le_bytes());
                 }
                 fence(Ordering::Acquire);
                 if seq.load(Ordering::Relaxed) == s1 {
-                    break;
+                    break buf.len();
                 }
-            }
-            let len = if u64::from_le_bytes(buf[..8].try_into().expect("8 bytes")) == 0 { 8 } else { buf.len() };
-            w.write_all(&buf[..len])?;
+            };
+            w.write_all(&buf[..written])?;
         }
         w.flush()?;
         Ok(())

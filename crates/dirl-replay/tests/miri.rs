@@ -12,15 +12,6 @@ use dirl_replay::{Batch, Lane, ObsDtype, ReplayRing, SampleOut};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-fn sample_check(ring: &ReplayRing, b: usize, flen: usize) -> Out {
-    let mut out = Out::new(b, flen);
-    ring.sample_into(&mut out.view()).unwrap();
-    for r in 0..b {
-        out.check_row(r, flen);
-    }
-    out
-}
-
 #[test]
 fn insert_sample_and_wrap_around_with_partial_words() {
     // 13-byte frames: one whole word and a partial one; capacity 11 wraps after a few steps.

@@ -5,15 +5,6 @@ use common::*;
 use dirl_replay::{Batch, Lane, ObsDtype, ReplayError, ReplayRing, SampleOut};
 use rand::SeedableRng;
 
-fn sample_check(ring: &ReplayRing, b: usize, flen: usize) -> Out {
-    let mut out = Out::new(b, flen);
-    ring.sample_into(&mut out.view()).unwrap();
-    for r in 0..b {
-        out.check_row(r, flen);
-    }
-    out
-}
-
 #[test]
 fn stores_each_observation_once() {
     // 4 envs, 6 steps each: frames = transitions + episode starts.

@@ -115,3 +115,13 @@ impl Out {
         (w, e, t)
     }
 }
+
+/// Samples `b` rows into a fresh `Out` and checks each against the stream that produced it.
+pub fn sample_check(ring: &ReplayRing, b: usize, flen: usize) -> Out {
+    let mut out = Out::new(b, flen);
+    ring.sample_into(&mut out.view()).unwrap();
+    for r in 0..b {
+        out.check_row(r, flen);
+    }
+    out
+}

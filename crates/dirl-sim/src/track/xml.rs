@@ -102,6 +102,15 @@ impl Ctx<'_> {
         SimError::track(self.source, format!("{}: {msg}", self.where_))
     }
 
+    /// An error naming the first of `values` (name, value if given) whose magnitude exceeds
+    /// `max` (`unit` follows the bound in the message).
+    fn within(&self, values: &[(&str, Option<f64>)], max: f64, unit: &str) -> Result<()> {
+        match values.iter().find(|(_, v)| v.is_some_and(|v| v.abs() > max)) {
+            Some((what, _)) => Err(self.err(format!("{what} is out of range +-{max}{unit}"))),
+            None => Ok(()),
+        }
+    }
+
     /// The SI value of `<attnum name=...>` directly inside `node`, if present.
     fn num(&self, node: roxmltree::Node, name: &str) -> Result<Option<f64>> {
         let Some(att) = node
@@ -274,11 +283,7 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
             ("z end left", spec.z_end_left),
             ("z end right", spec.z_end_right),
         ];
-        for (what, z) in heights {
-            if z.is_some_and(|z| z.abs() > MAX_HEIGHT) {
-                return Err(ctx.err(format!("{what} is out of range +-{MAX_HEIGHT} m")));
-            }
-        }
+        ctx.within(&heights, MAX_HEIGHT, " m")?;
         if let Some(g) = spec.grade
             && g.abs() > MAX_SLOPE
         {
@@ -292,11 +297,7 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
             ("profil start tangent right", spec.tangent_start_right),
             ("profil end tangent right", spec.tangent_end_right),
         ];
-        for (what, t) in tangents {
-            if t.is_some_and(|t| t.abs() > MAX_SLOPE) {
-                return Err(ctx.err(format!("{what} is out of range +-{MAX_SLOPE}")));
-            }
-        }
+        ctx.within(&tangents, MAX_SLOPE, "")?;
         for (what, b) in [("banking start", spec.banking_start), ("banking end", spec.banking_end)] {
             if b.is_some_and(|b| b.abs() >= 1.5) {
                 return Err(ctx.err(format!("{what} {:?} rad is out of range (-1.5, 1.5)", b.unwrap())));
