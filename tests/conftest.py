@@ -1,4 +1,4 @@
-"""Shared fixtures: the real TORCS track files the tests use.
+"""Shared fixtures: the real TORCS track files the tests use; and `expert_rollout`.
 
 They are looked for in ../shared/tracks (beside the checkout), $DIRL_SHARED_TRACKS, then an
 installed torcs-data. Outside CI a missing file skips with the reason; with CI=true it fails.
@@ -17,6 +17,16 @@ SHARED_TRACKS = {  # name: length in m as TORCS builds it (../shared/tracks/READ
     "g-track-3": 2843.09,
     "street-1": 3823.04,
 }
+
+
+def expert_rollout(env, steps):
+    """`steps` steps of `env` (a dirl.VecEnv) driven by its expert: (sensors, rewards,
+    terminated, truncated) copies per step, for bit-exact comparisons."""
+    out = []
+    for _ in range(steps):
+        obs, rew, term, trunc, _ = env.step(env.expert_actions())
+        out.append((obs["sensors"].copy(), rew.copy(), term.copy(), trunc.copy()))
+    return out
 
 
 def find_shared_track(name: str) -> Path | None:

@@ -10,19 +10,12 @@ import textwrap
 
 import numpy as np
 import pytest
+from conftest import expert_rollout
 
 import dirl
 from dirl import _core
 
 WHERES = ["here", "detached", "pool", "global"]
-
-
-def rollout(env, steps):
-    out = []
-    for _ in range(steps):
-        obs, rew, term, trunc, _ = env.step(env.expert_actions())
-        out.append((obs["sensors"].copy(), rew.copy(), term.copy(), trunc.copy()))
-    return out
 
 
 @pytest.mark.parametrize("where", WHERES)
@@ -47,12 +40,12 @@ def test_envs_and_rings_stay_usable_after_panics():
     env.reset(seed=3)
     ref.reset(seed=3)
     ring = dirl.ReplayRing(64, (35,), np.float32, seed=0)
-    got, want = rollout(env, 20), rollout(ref, 20)
+    got, want = expert_rollout(env, 20), expert_rollout(ref, 20)
     for where in WHERES:
         with pytest.raises(BaseException, match="dirl debug panic"):
             _core._debug_panic(where)
-        got += rollout(env, 20)
-        want += rollout(ref, 20)
+        got += expert_rollout(env, 20)
+        want += expert_rollout(ref, 20)
     # The env that saw four panics steps on exactly like the one that did not.
     for g, w in zip(got, want, strict=True):
         for a, b in zip(g, w, strict=True):

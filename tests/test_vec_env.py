@@ -2,17 +2,10 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import expert_rollout
 from gymnasium.utils.env_checker import check_env
 
 import dirl
-
-
-def expert_rollout(env, steps):
-    out = []
-    for _ in range(steps):
-        obs, rew, term, trunc, info = env.step(env.expert_actions())
-        out.append((obs["sensors"].copy(), rew.copy(), term.copy(), trunc.copy()))
-    return out
 
 
 def test_reset_and_step_shapes_and_dtypes():

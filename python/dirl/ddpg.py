@@ -379,7 +379,7 @@ def train_ddpg(cfg: DDPGConfig, il_net: ILNet | None, progress: Progress = _quie
     if resume:
         learner.load_state_dict_all(resume["learner"])
     col = Collector(cfg, learner, ring, rng)
-    eval_s = [0.0]
+    eval_s = 0.0
     if resume:
         col.steps = int(resume["env_steps"])
         col.episodes = list(resume["episodes"])
@@ -388,14 +388,14 @@ def train_ddpg(cfg: DDPGConfig, il_net: ILNet | None, progress: Progress = _quie
     next_eval = (len(evals) * cfg.eval_every_steps) if cfg.eval_every_steps else None
 
     def maybe_evaluate(final: bool = False) -> None:
-        nonlocal next_eval
+        nonlocal next_eval, eval_s
         if evaluate is None or next_eval is None or (col.steps < next_eval and not final):
             return
         if final and evals and evals[-1]["env_steps"] == col.steps:
             return
         te = time.perf_counter()
         ev = evaluate(learner)
-        eval_s[0] += time.perf_counter() - te
+        eval_s += time.perf_counter() - te
         evals.append({"test": len(evals), "env_steps": col.steps, "episodes": len(col.episodes),
                       "updates": updates, **ev})
         progress("test", evals[-1])
@@ -455,7 +455,7 @@ def train_ddpg(cfg: DDPGConfig, il_net: ILNet | None, progress: Progress = _quie
             recent = [e["return"] for e in col.episodes[-10:]]
             progress("ddpg", {"env_steps": col.steps, "of": cfg.total_steps, "episodes": len(col.episodes),
                               "recent_return": float(np.mean(recent)) if recent else float("nan"),
-                              "sps": (col.steps - steps0) / max(1e-9, now - t0 - eval_s[0]), "updates": updates})
+                              "sps": (col.steps - steps0) / max(1e-9, now - t0 - eval_s), "updates": updates})
     stop.set()
     if thread is not None:
         thread.join()
@@ -465,6 +465,6 @@ def train_ddpg(cfg: DDPGConfig, il_net: ILNet | None, progress: Progress = _quie
         maybe_evaluate(final=True)
     wall = time.perf_counter() - t0
     return {"learner": learner, "ring": ring, "episodes": col.episodes, "updates": updates_log, "evals": evals,
-            "env_steps": col.steps, "wall_s": wall, "eval_s": eval_s[0],
-            "env_steps_per_s": (col.steps - steps0) / max(wall - eval_s[0], 1e-9),
+            "env_steps": col.steps, "wall_s": wall, "eval_s": eval_s,
+            "env_steps_per_s": (col.steps - steps0) / max(wall - eval_s, 1e-9),
             "num_updates": updates}

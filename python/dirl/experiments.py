@@ -24,7 +24,6 @@ import numpy as np
 
 import dirl
 from dirl import train as T
-from dirl.il import curve_stats
 from dirl.report import (
     plot_learning_curves,
     plot_return_300,
@@ -210,14 +209,9 @@ def smoothness_claim(results, track) -> dict:
     out = {}
     for reward in ("eq7", "eq6"):
         s = results.get((0, track, "dirl", reward))
-        if s is None:
-            continue
-        p = Path(s["run_dir"]) / "trajectories.npz"
-        if not p.is_file():
-            continue
-        with np.load(p) as z:
-            c = curve_stats(z["dirl"])
-        out[reward] = (c["speed_curves_kmh"], c["speed_straights_kmh"], c["abs_trackpos_curves"])
+        ev = _eval_row(s, "dirl") if s is not None else {}
+        if ev:  # the test drive's curve statistics (dirl.il.curve_stats), from its report row
+            out[reward] = (ev["km/h in curves"], ev["km/h on straights"], ev["abs(trackPos) in curves"])
     if len(out) < 2:
         return {"claim": "reward (7) drives smoother than (6)", "measured": "n/a", "holds": "no"}
     a, b = out["eq7"], out["eq6"]

@@ -48,6 +48,12 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Any], None]) -> Path:
     return path
 
 
+def _recorded_digest(path: Path) -> str | None:
+    """The SHA-256 saved beside `path` (`<path>.sha256`), or None when there is none."""
+    side = Path(str(path) + ".sha256")
+    return side.read_text().strip() if side.is_file() else None
+
+
 def _sha256(path: Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as f:
@@ -92,10 +98,9 @@ def _rename_checked(src: Path, dst: Path) -> None:
 def _looks_complete(ck_path: Path, replay_path: Path) -> bool:
     """The checkpoint matches its checksum and names the digest in the replay file's sidecar
     (the replay file itself is not re-hashed here: that is done when resuming)."""
-    side = Path(str(replay_path) + ".sha256")
     try:
         ck = load_checkpoint(ck_path)
-        return side.is_file() and side.read_text().strip() == ck.get("replay_sha256")
+        return _recorded_digest(replay_path) == ck.get("replay_sha256")
     except (CorruptFileError, OSError):
         return False
 
@@ -135,8 +140,7 @@ def load_generation(folder: str | os.PathLike, log: Callable[[str], None] = prin
             continue
         want = ck.get("replay_sha256")
         for rb in replays:
-            side = Path(str(rb) + ".sha256")
-            if side.is_file() and side.read_text().strip() == want and _sha256(rb) == want:
+            if _recorded_digest(rb) == want and _sha256(rb) == want:
                 return ck, rb
         log(f"[dirl] skipping {path}: no replay file with the digest it names (truncated or corrupt)")
     if found_any:
@@ -149,10 +153,9 @@ def verify(path: str | os.PathLike) -> None:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
-    side = Path(str(path) + ".sha256")
-    if not side.is_file():
-        raise CorruptFileError(f"{path}: its checksum file {side.name} is missing")
-    want = side.read_text().strip()
+    want = _recorded_digest(path)
+    if want is None:
+        raise CorruptFileError(f"{path}: its checksum file {path.name}.sha256 is missing")
     got = _sha256(path)
     if got != want:
         raise CorruptFileError(f"{path}: checksum mismatch (file is truncated or corrupt)")

@@ -23,11 +23,11 @@ import os
 import signal
 import sys
 import time
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import tomllib
 
 ALGOS = ("il", "dagger", "ddpg", "ddpg-features", "amddpg", "dirl")
 
@@ -273,7 +273,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
         ev = evaluate_policy(learner.policy(), cfg.track, cfg.reward, cfg.eval_steps, cfg.seed, laps=1)
         ev = {k: v for k, v in ev.items() if k != "trajectory"}
         col = holder["collector"]
-        score = (ev["laps"] >= 1, ev["return_3000"])
+        score = test_score(ev)
         if state["best"] is None or score > state["best"]:
             state["best"] = score
             save_checkpoint(rl / "best.pt", {"learner": learner.state_dict_all(), "env_steps": col.steps,
@@ -291,7 +291,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     def on_start(learner, collector):
         holder["learner"], holder["collector"] = learner, collector
         for t in collector.tests:  # resumed: best.pt holds the best of these
-            score = (t["laps"] >= 1, t["return_3000"])
+            score = test_score(t)
             state["best"] = score if state["best"] is None else max(state["best"], score)
 
     interrupted = {"flag": False}
@@ -334,6 +334,11 @@ def evaluate_stage(cfg: TrainConfig, run: Path, policies: dict, bar: Bar) -> dic
             ev = evaluate_policy(pol, t, cfg.reward, cfg.eval_steps, cfg.seed, laps=1)
             results[(t, name)] = ev
     return results
+
+
+def test_score(test: dict) -> tuple[bool, float]:
+    """How test drives rank for best.pt: a completed lap first, then the 3000-step return."""
+    return (test["laps"] >= 1, test["return_3000"])
 
 
 def first_lap_test(tests: list[dict]) -> dict | None:
