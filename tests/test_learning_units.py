@@ -109,6 +109,33 @@ def test_one_update_changes_actor_and_critic_and_targets_follow_softly():
     assert not torch.equal(after[k], after[kt])
 
 
+def test_the_il_anchor_pulls_the_actor_back_to_the_il_actor():
+    """With a flat critic (dQ/da = 0) only the pull acts: an actor moved away from its IL
+    actor comes back to it; without the anchor it stays where it is."""
+    torch.manual_seed(0)
+    il_actor = ActionNet()
+    b = _batch(64)
+    gaps = {}
+    for weight in (0.0, 10.0):
+        cfg = DDPGConfig(il_anchor=weight, actor_lr=1e-3)
+        actor = copy.deepcopy(il_actor)
+        with torch.no_grad():
+            actor.heads.bias.add_(torch.tensor([0.8, -1.0, 1.0]))
+        agent = ActorCritic(cfg, 50, actor=actor, anchor=copy.deepcopy(il_actor) if weight else None)
+        with torch.no_grad():
+            for p in agent.critic.parameters():
+                p.zero_()
+        def gap(agent=agent):
+            with torch.no_grad():
+                return (agent.actor(b["obs"]) - il_actor(b["obs"])).abs().mean().item()
+        start = gap()
+        for _ in range(300):
+            agent.update(b)
+        gaps[weight] = (start, gap())
+    assert gaps[0.0][1] == pytest.approx(gaps[0.0][0], rel=1e-6), gaps
+    assert gaps[10.0][1] < 0.1 * gaps[10.0][0], gaps
+
+
 def test_terminations_do_not_bootstrap_truncations_do():
     """With Q' = 10 everywhere and reward 1, the critic learns 1 for terminated transitions and
     1 + gamma * 10 for the others (truncations bootstrap: the ring marks them not terminated)."""
@@ -128,6 +155,25 @@ def test_terminations_do_not_bootstrap_truncations_do():
         results[term] = out["q"]
     assert results[1.0] == pytest.approx(1.0, abs=0.1)
     assert results[0.0] == pytest.approx(1.0 + 0.9 * 10.0, abs=0.3)
+
+
+def test_twin_critics_bootstrap_from_the_smaller_target():
+    """Target critics at 10 and 4, reward 1, gamma 0.9: both critics learn 1 + 0.9 * 4."""
+    torch.manual_seed(0)
+    agent = ActorCritic(DDPGConfig(gamma=0.9, tau=0.0, critic_lr=3e-3, twin_q=True, target_noise=0.2), 50)
+    with torch.no_grad():
+        for target, value in ((agent.critic_target, 10.0), (agent.critic2_target, 4.0)):
+            for p in target.parameters():
+                p.zero_()
+            target.net[-1].bias.fill_(value)
+    b = _batch(64)
+    b["rewards"] = torch.ones(64)
+    b["terminated"] = torch.zeros(64)
+    for _ in range(400):
+        agent.update(b, train_actor=False)
+    with torch.no_grad():
+        for critic in (agent.critic, agent.critic2):
+            assert critic(b["obs"], b["actions"]).mean().item() == pytest.approx(4.6, abs=0.2)
 
 
 def test_soft_update_is_a_convex_combination():

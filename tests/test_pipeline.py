@@ -69,7 +69,8 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
               "rl/latest.pt", "rl/best.pt", "rl/replay.bin", "rl/episodes.csv"):
         assert (run / f).is_file(), f
     summary = json.loads((run / "summary.json").read_text())
-    assert {r["policy"] for r in summary["evaluation"]} == {"il", "dirl"}
+    # The final policy and the one of the best greedy test drive (rl/best.pt).
+    assert {r["policy"] for r in summary["evaluation"]} == {"il", "dirl", "dirl-best"}
     assert summary["rl"]["env_steps"] >= 600
     # Greedy test drives before learning and every --eval-every (300 in --quick) env steps.
     tests = summary["rl"]["tests"]
@@ -160,3 +161,4 @@ def test_experiments_paper_quick_writes_every_plot_and_table(tmp_path, shared_tr
         for a in ("il", "ddpg", "amddpg", "dirl"):
             assert (t, a) in algos
     assert ("g-track-1", "dirl-eq6") in algos and ("g-track-1", "dirl-eq6-limit50") in algos
+    assert ("g-track-1", "dirl (best test)") in algos and ("g-track-1", "ddpg (best test)") in algos

@@ -52,6 +52,20 @@ def test_termination_and_next_step_autoreset():
     assert info["steps"][0] == 0 and abs(obs["sensors"][0, env.sensor_names.index("trackPos")]) < 0.01
 
 
+def test_a_stalled_car_fails_after_stall_time_unless_it_is_off():
+    env = dirl.VecEnv("dirl-speedway", num_envs=2, seed=0, image=False, stall_time=1.0)
+    env.reset(seed=0)
+    brake = np.array([[0.0, 0.0, 1.0]] * 2, np.float32)
+    for step in range(1, 51):
+        obs, rew, term, trunc, info = env.step(brake)
+        assert term.all() == (step == 50) and info["stalled"].all() == (step == 50)
+    assert (rew < -199).all()
+    off = dirl.VecEnv("dirl-speedway", num_envs=1, seed=0, image=False, stall_time=0.0)
+    off.reset(seed=0)
+    for _ in range(300):
+        assert not off.step(brake[:1])[2].any()
+
+
 def test_truncation_at_max_steps():
     env = dirl.VecEnv("dirl-speedway", num_envs=2, seed=0, max_steps=50)
     env.reset()
@@ -148,6 +162,9 @@ def test_bad_actions_raise_and_env_stays_usable(actions, exc, match):
         ({"substeps": 0}, "substeps"),
         ({"threads": 0}, "threads"),
         ({"perturb": 2.0}, "perturb"),
+        ({"stall_time": -1.0}, "stall_time"),
+        ({"stall_time": float("nan")}, "stall_time"),
+        ({"stall_speed": 1e9}, "stall_speed"),
         ({"range_finder_angles": [0.0] * 5}, "19 angles"),
         ({"seed": -1}, "seed"),
     ],

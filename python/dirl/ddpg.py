@@ -44,6 +44,8 @@ import dirl
 from dirl.nets import ActionNet, Critic, ILNet, NetConfig, PerceptionNet, pick_device
 
 ALGOS = ("dirl", "ddpg-features", "ddpg", "amddpg")
+_ACTION_LOW = torch.as_tensor(dirl.envs.ACTION_LOW, dtype=torch.float32)
+_ACTION_HIGH = torch.as_tensor(dirl.envs.ACTION_HIGH, dtype=torch.float32)
 Progress = Callable[[str, dict], None]
 
 
@@ -76,6 +78,17 @@ class DDPGConfig:
     """Gradient updates per environment step (per car)."""
     critic_warmup_steps: int = 0
     """Updates of the critic alone (actor frozen) before the actor learns."""
+    il_anchor: float = 0.0
+    """dirl only: weight w of a pull of the actor towards the IL actor it started from. 0: plain
+    DDPG, actor loss -Q(s, mu(s)); w > 0: -Q(s, mu(s)) / mean|Q| + w mean((mu(s) - mu_IL(s))^2),
+    the form of TD3+BC (Fujimoto and Gu 2021; w = 1 / alpha, their alpha 2.5 is w 0.4), with the
+    frozen IL actor in place of the data's actions."""
+    twin_q: bool = False
+    """TD3's clipped double Q (Fujimoto et al. 2018): two critics, targets from the smaller
+    of their target networks' values; the actor follows the first."""
+    target_noise: float = 0.0
+    """TD3's target policy smoothing: Gaussian noise of this standard deviation (clipped to
+    2.5 of it) on the target actions, so the critic cannot rely on a sharp peak in a (0: off)."""
     reward_scale: float = 1.0
     """The learner's rewards are the env's times this (the ring and every log keep the env's):
     eq7 pays ~100 a step at speed, so Q ~ 100 / (1 - gamma) = 10^4 unscaled."""
@@ -140,9 +153,14 @@ class ActorCritic(nn.Module):
     maps what the ring stores to features (identity for stored features)."""
 
     def __init__(self, cfg: DDPGConfig, feature_dim: int, actor: ActionNet | None = None,
-                 actor_encoder: nn.Module | None = None, critic_encoder: nn.Module | None = None):
+                 actor_encoder: nn.Module | None = None, critic_encoder: nn.Module | None = None,
+                 anchor: nn.Module | None = None):
         super().__init__()
         self.actor = actor if actor is not None else ActionNet(cfg.net)
+        self.anchor = anchor
+        """The frozen IL policy the actor is pulled towards (on what the ring stores), or None."""
+        if anchor is not None:
+            anchor.requires_grad_(False)
         self.critic = Critic(feature_dim, 3, cfg.critic_hidden)
         self.actor_encoder = actor_encoder or nn.Identity()
         self.critic_encoder = critic_encoder or nn.Identity()
@@ -152,10 +170,17 @@ class ActorCritic(nn.Module):
         self.critic_encoder_target = copy.deepcopy(self.critic_encoder)
         for m in (self.actor_target, self.critic_target, self.actor_encoder_target, self.critic_encoder_target):
             m.requires_grad_(False)
+        self.critic2 = Critic(feature_dim, 3, cfg.critic_hidden) if cfg.twin_q else None
+        self.critic2_target = copy.deepcopy(self.critic2).requires_grad_(False) if cfg.twin_q else None
         self.actor_opt = torch.optim.Adam(list(self.actor.parameters()) + list(self.actor_encoder.parameters()), lr=cfg.actor_lr)
-        self.critic_opt = torch.optim.Adam(list(self.critic.parameters()) + list(self.critic_encoder.parameters()), lr=cfg.critic_lr)
+        self.critic_opt = torch.optim.Adam(self.critic_parameters(), lr=cfg.critic_lr)
         self.cfg = cfg
         self.updates = 0
+
+    def critic_parameters(self) -> list[nn.Parameter]:
+        """What the critic optimiser updates: the critic(s) and the critic's encoder."""
+        ps = list(self.critic.parameters()) + list(self.critic_encoder.parameters())
+        return ps + (list(self.critic2.parameters()) if self.critic2 is not None else [])
 
     def act(self, obs: torch.Tensor) -> torch.Tensor:
         return self.actor(self.actor_encoder(obs))
@@ -166,17 +191,36 @@ class ActorCritic(nn.Module):
         nxt, term = batch["next_obs"], batch["terminated"]
         with torch.no_grad():
             next_act = self.actor_target(self.actor_encoder_target(nxt))
-            q_next = self.critic_target(self.critic_encoder_target(nxt), next_act)
+            if cfg.target_noise > 0:
+                eps = (torch.randn_like(next_act) * cfg.target_noise).clamp(-2.5 * cfg.target_noise, 2.5 * cfg.target_noise)
+                next_act = torch.max(torch.min(next_act + eps, _ACTION_HIGH.to(next_act)), _ACTION_LOW.to(next_act))
+            next_feats = self.critic_encoder_target(nxt)
+            q_next = self.critic_target(next_feats, next_act)
+            if self.critic2_target is not None:
+                q_next = torch.min(q_next, self.critic2_target(next_feats, next_act))
             y = rew + cfg.gamma * (1.0 - term) * q_next
-        q = self.critic(self.critic_encoder(obs), act)
+        feats = self.critic_encoder(obs)
+        q = self.critic(feats, act)
         critic_loss = nn.functional.mse_loss(q, y)
+        if self.critic2 is not None:
+            critic_loss = critic_loss + nn.functional.mse_loss(self.critic2(feats, act), y)
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
         out = {"critic_loss": critic_loss.item(), "q": q.mean().item()}
         if train_actor:
             feats_c = self.critic_encoder(obs).detach()
-            actor_loss = -self.critic(feats_c, self.act(obs)).mean()
+            mu = self.act(obs)
+            q_mu = self.critic(feats_c, mu)
+            if self.anchor is None:
+                actor_loss = -q_mu.mean()
+            else:
+                with torch.no_grad():
+                    mu_il = self.anchor(obs)
+                    q_size = q_mu.abs().mean().clamp_min(1e-6)
+                pull = nn.functional.mse_loss(mu, mu_il)
+                actor_loss = -q_mu.mean() / q_size + cfg.il_anchor * pull
+                out["il_pull"] = pull.item()
             self.actor_opt.zero_grad(set_to_none=True)
             actor_loss.backward()
             self.actor_opt.step()
@@ -184,6 +228,8 @@ class ActorCritic(nn.Module):
             soft_update(self.actor_target, self.actor, cfg.tau)
             soft_update(self.actor_encoder_target, self.actor_encoder, cfg.tau)
         soft_update(self.critic_target, self.critic, cfg.tau)
+        if self.critic2 is not None:
+            soft_update(self.critic2_target, self.critic2, cfg.tau)
         soft_update(self.critic_encoder_target, self.critic_encoder, cfg.tau)
         self.updates += 1
         return out
@@ -211,7 +257,10 @@ class Learner:
                 # Fine-tune a copy of the encoder with the actor (the frozen one still feeds the
                 # critic and the ring).
                 actor_encoder = copy.deepcopy(il_net.perception)
-            self.agents = [ActorCritic(cfg, fdim, actor=actor, actor_encoder=actor_encoder)]
+            anchor = None
+            if cfg.il_anchor > 0:  # the IL policy on what the ring stores (features, or images)
+                anchor = copy.deepcopy(il_net.action if cfg.encoder_lr == 0 else nn.Sequential(il_net.perception, il_net.action))
+            self.agents = [ActorCritic(cfg, fdim, actor=actor, actor_encoder=actor_encoder, anchor=anchor)]
             if actor_encoder is not None:
                 a = self.agents[0]
                 a.actor_opt = torch.optim.Adam([
@@ -221,8 +270,7 @@ class Learner:
                 self.encoder = None  # the ring stores images so the actor's encoder can learn
                 self.agents[0].critic_encoder = copy.deepcopy(il_net.perception)
                 self.agents[0].critic_encoder_target = copy.deepcopy(il_net.perception).requires_grad_(False)
-                self.agents[0].critic_opt = torch.optim.Adam(
-                    list(a.critic.parameters()) + list(a.critic_encoder.parameters()), lr=cfg.critic_lr)
+                self.agents[0].critic_opt = torch.optim.Adam(a.critic_parameters(), lr=cfg.critic_lr)
         elif cfg.algo == "ddpg-features":
             self.agents = [ActorCritic(cfg, fdim)]
         elif cfg.algo == "amddpg":
@@ -349,7 +397,8 @@ class Collector:
                 "episode": len(self.episodes), "env_steps": self.steps, "return": float(self.ep_return[i]),
                 "length": int(self.ep_len[i]), "distance_m": float(info["dist_raced"][i]),
                 "laps": int(info["lap"][i]), "crashed": bool(info["crashed"][i]),
-                "off_track": bool(info["off_track"][i]), "truncated": bool(trunc[i]),
+                "off_track": bool(info["off_track"][i]), "stalled": bool(info["stalled"][i]),
+                "truncated": bool(trunc[i]),
                 "mean_speed_kmh": float(self.ep_speed[i] / max(1, self.ep_len[i])),
             })
         self.ep_return[self.ended] = 0.0

@@ -114,13 +114,17 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
         fl = first_lap_episodes(s)
         if algo != "il":
             lap_eps.setdefault((track, name), []).append(fl)
-        rows.append({"seed": seed, "track": track_label(track), "algorithm": name,
-                     "training episodes": len(episodes), "first lap after episodes": "-" if fl is None else fl,
-                     "test steps": ev.get("test steps", 0), "total reward": ev.get("total reward", float("nan")),
-                     "return (300 steps)": ev.get("return (300 steps)", float("nan")),
-                     "return (3000 steps)": ev.get("return (3000 steps)", float("nan")),
-                     "avg speed (km/h)": ev.get("avg speed (km/h)", float("nan")),
-                     "track completed": ev.get("track completed", "?")})
+        # The final policy, then (RL) the policy of its best greedy test drive (rl/best.pt).
+        for label, row in ((name, ev), (f"{name} (best test)", _eval_row(s, f"{policy}-best"))):
+            if row is ev or row:
+                rows.append({"seed": seed, "track": track_label(track), "algorithm": label,
+                             "training episodes": len(episodes), "first lap after episodes": "-" if fl is None else fl,
+                             "test steps": row.get("test steps", 0), "total reward": row.get("total reward", float("nan")),
+                             "return (300 steps)": row.get("return (300 steps)", float("nan")),
+                             "return (3000 steps)": row.get("return (3000 steps)", float("nan")),
+                             "lap time (s)": row.get("lap time (s)", float("nan")),
+                             "avg speed (km/h)": row.get("avg speed (km/h)", float("nan")),
+                             "track completed": row.get("track completed", "?")})
         if reward == "eq7" and seed == 0 and episodes:
             curves.setdefault(track, {})[algo] = episodes
         if reward == "eq7" and algo in ("il", "dirl"):
@@ -150,7 +154,8 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
             plots.append(plot_speed_map(dirl.load_track(t1), trajs["dirl"], out / "speed_map_dirl.png"))
     claims = paper_claims(results, tracks, lap_eps, r300m, r3000m)
     cols = ["seed", "track", "algorithm", "training episodes", "first lap after episodes", "test steps",
-            "total reward", "return (300 steps)", "return (3000 steps)", "avg speed (km/h)", "track completed"]
+            "total reward", "return (300 steps)", "return (3000 steps)", "lap time (s)", "avg speed (km/h)",
+            "track completed"]
     md = ["# The paper's experiments, measured in dirl", "",
           f"Tracks: {', '.join(track_label(t) for t in tracks)}; seeds: {seeds}; wall time {wall / 60:.1f} min.", "",
           "## Claims of the paper and what this run measured", "", table(claims, ["claim", "measured", "holds"]), "",
@@ -195,11 +200,14 @@ def paper_claims(results, tracks, lap_eps, r300m, r3000m) -> list[dict]:
     claims.append({"claim": "DIRL needs about half the training episodes of DDPG and AMDDPG "
                             "(episodes before the first greedy test lap)",
                    "measured": "; ".join(parts), "holds": "yes" if holds and all(holds) else "no"})
-    done = []
+    done, best_done = [], []
     for (_seed, _track, algo, reward), s in results.items():
         if algo == "dirl" and reward == "eq7":
             done.append(_eval_row(s, "dirl").get("track completed") == "yes")
-    claims.append({"claim": "DIRL completes every map", "measured": f"{sum(done)}/{len(done)} test laps completed",
+            best_done.append(_eval_row(s, "dirl-best").get("track completed") == "yes")
+    claims.append({"claim": "DIRL completes every map",
+                   "measured": f"final policies: {sum(done)}/{len(done)} test laps completed; "
+                               f"best test-drive policies: {sum(best_done)}/{len(best_done)}",
                    "holds": "yes" if done and all(done) else "no"})
     claims.append(smoothness_claim(results, tracks[0]))
     return claims

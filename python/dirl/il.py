@@ -217,7 +217,7 @@ def evaluate_policy(act: Callable[[dict], np.ndarray], track: str | dirl.Track, 
         if info["lap"][0] >= 1 and lap_time == 0.0:
             lap_time = float(info["lap_time"][0])
         if term[0]:
-            failure = "crashed" if info["crashed"][0] else "off_track" if info["off_track"][0] else "backwards"
+            failure = next(k for k in ("crashed", "off_track", "stalled", "backwards") if info[k][0])
             break
         if info["lap"][0] >= laps and steps >= horizon:
             break

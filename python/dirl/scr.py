@@ -257,6 +257,7 @@ class _Car:
             range_finder_angles=angles,
             image=srv.vision,
             image_size=IMAGE_SIZE,
+            stall_time=0.0,  # TORCS leaves restarts to the client
         )
         self.names = {n: i for i, n in enumerate(self.env.sensor_names)}
         self.obs, _ = self.env.reset(seed=srv.seed + self.index)

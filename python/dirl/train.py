@@ -58,6 +58,10 @@ class TrainConfig:
     noise: float = field(default=0.3, metadata={"help": "initial scale of the OU exploration noise (falls to a tenth over the run)"})
     actor_lr: float = field(default=1e-4, metadata={"help": "actor learning rate"})
     reward_scale: float = field(default=1.0, metadata={"help": "the learner's rewards are the env's times this (logs keep the env's)"})
+    tau: float = field(default=0.005, metadata={"help": "soft target update rate (DDPGConfig keeps the literature's 0.001)"})
+    twin_q: bool = field(default=False, metadata={"help": "TD3's clipped double Q (two critics, the smaller target)"})
+    target_noise: float = field(default=0.0, metadata={"help": "TD3's target policy smoothing noise (0: off)"})
+    il_anchor: float = field(default=10.0, metadata={"help": "dirl: weight of the pull towards the IL actor (TD3+BC form; 0: plain DDPG)"})
     threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
     checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
     quick: bool = field(default=False, metadata={"help": "the same code on tiny budgets (smoke tests)"})
@@ -232,7 +236,8 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
                       episodes=cfg.episodes, critic_warmup_steps=cfg.critic_warmup, encoder_lr=cfg.encoder_lr,
                       threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps),
                       noise_start=cfg.noise, noise_end=0.1 * cfg.noise, actor_lr=cfg.actor_lr,
-                      eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale)
+                      eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale, il_anchor=cfg.il_anchor,
+                      tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise)
     if cfg.quick:
         # Episodes of 100 steps, so that some finish (and the learning curve has points) in 600.
         dcfg = dataclasses.replace(dcfg, warmup_steps=100, buffer_size=5000, max_episode_steps=100)
@@ -334,6 +339,22 @@ def evaluate_stage(cfg: TrainConfig, run: Path, policies: dict, bar: Bar) -> dic
             ev = evaluate_policy(pol, t, cfg.reward, cfg.eval_steps, cfg.seed, laps=1)
             results[(t, name)] = ev
     return results
+
+
+def best_learner(run: Path, final):
+    """The learner of the best greedy test drive (rl/best.pt; model selection as SB3's
+    EvalCallback): a copy of `final` with those weights; None without a best.pt."""
+    import copy
+
+    from dirl.storage import load_checkpoint
+
+    path = run / "rl" / "best.pt"
+    if not path.is_file():
+        return None
+    ck = load_checkpoint(path)
+    learner = copy.deepcopy(final)
+    learner.load_state_dict_all(ck["learner"])
+    return learner
 
 
 def test_score(test: dict) -> tuple[bool, float]:
@@ -444,6 +465,9 @@ def run(cfg: TrainConfig) -> dict:
             bar.log(f"[dirl] interrupted: checkpoint written; continue with --resume {run_dir}")
             raise SystemExit(130)
         policies[cfg.algo] = rl_res["learner"].policy()
+        best = best_learner(run_dir, rl_res["learner"])
+        if best is not None:
+            policies[f"{cfg.algo}-best"] = best.policy()
     t2 = time.perf_counter()
     evals = evaluate_stage(cfg, run_dir, policies, bar)
     wall["evaluation"] = time.perf_counter() - t2

@@ -11,7 +11,7 @@ use pyo3::types::{PyDict, PyTuple};
 
 use dirl_render::batch::render_batch;
 use dirl_render::{BatchRenderer, Camera, RenderConfig};
-use dirl_sim::env::{EnvConfig, EnvInfo, StartMode};
+use dirl_sim::env::{EnvConfig, EnvInfo, StartMode, DEFAULT_STALL_SPEED_KMH, DEFAULT_STALL_TIME};
 use dirl_sim::reward::RewardKind;
 use dirl_sim::sensors::{RANGE_FINDERS, SENSOR_COUNT, SENSOR_NAMES};
 use dirl_sim::track::{self, Track};
@@ -209,6 +209,7 @@ fn info_dict<'py>(py: Python<'py>, infos: &[EnvInfo]) -> PyResult<Bound<'py, PyD
     d.set_item("crashed", Array1::from_iter(infos.iter().map(|i| i.crashed)).into_pyarray(py))?;
     d.set_item("off_track", Array1::from_iter(infos.iter().map(|i| i.off_track)).into_pyarray(py))?;
     d.set_item("backwards", Array1::from_iter(infos.iter().map(|i| i.backwards)).into_pyarray(py))?;
+    d.set_item("stalled", Array1::from_iter(infos.iter().map(|i| i.stalled)).into_pyarray(py))?;
     d.set_item("steps", Array1::from_iter(infos.iter().map(|i| i.steps as i32)).into_pyarray(py))?;
     Ok(d)
 }
@@ -262,7 +263,7 @@ impl PyVecEnv {
     #[pyo3(signature = (track, num_envs = 1, seed = None, reward = "eq7", max_steps = 10_000, threads = None,
         substeps = 4, random_start = false, perturb = 0.0, start_speed = 0.0, range_finder_angles = None,
         image = true, image_size = (64, 64), hfov = 65.0, render_backend = None, appearance_seed = None,
-        speed_bar = true, expert_speed = 1.0))]
+        speed_bar = true, expert_speed = 1.0, stall_time = DEFAULT_STALL_TIME, stall_speed = DEFAULT_STALL_SPEED_KMH))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -284,6 +285,8 @@ impl PyVecEnv {
         appearance_seed: Option<&Bound<'_, PyAny>>,
         speed_bar: bool,
         expert_speed: f64,
+        stall_time: f64,
+        stall_speed: f64,
     ) -> PyResult<Self> {
         if !(expert_speed.is_finite() && (0.2..=1.5).contains(&expert_speed)) {
             return Err(PyValueError::new_err(format!("expert_speed must be in [0.2, 1.5], got {expert_speed}")));
@@ -318,6 +321,8 @@ impl PyVecEnv {
         cfg.start = if random_start { StartMode::Random } else { StartMode::Line };
         cfg.perturb = perturb;
         cfg.start_speed_kmh = start_speed;
+        cfg.stall_time = stall_time;
+        cfg.stall_speed_kmh = stall_speed;
         if let Some(angles) = range_finder_angles {
             if angles.len() != RANGE_FINDERS {
                 return Err(PyValueError::new_err(format!(

@@ -25,6 +25,11 @@ pub enum StartMode {
     Random,
 }
 
+/// Default [`EnvConfig::stall_time`] (s): long enough for any start from a standstill.
+pub const DEFAULT_STALL_TIME: f64 = 2.0;
+/// Default [`EnvConfig::stall_speed_kmh`].
+pub const DEFAULT_STALL_SPEED_KMH: f64 = 5.0;
+
 /// Everything that is the same for every car of a batch.
 #[derive(Clone, Debug)]
 pub struct EnvConfig {
@@ -48,6 +53,13 @@ pub struct EnvConfig {
     pub start_speed_kmh: f64,
     /// Range-finder angles (rad, clockwise from the car's heading, as SCR).
     pub range_finder_angles: [f64; RANGE_FINDERS],
+    /// An episode ends as a failure (terminated, with the fail penalty) once the car has made
+    /// less than `stall_speed_kmh` of progress along the track (`speedX cos(angle)`) for this
+    /// many consecutive seconds; 0 never ends one so. Without it, stopping is a safe haven
+    /// for RL: zero reward for ever and no end (gym_torcs ends such episodes too).
+    pub stall_time: f64,
+    /// See `stall_time` (km/h).
+    pub stall_speed_kmh: f64,
 }
 
 impl std::fmt::Debug for TrackShapes {
@@ -58,7 +70,8 @@ impl std::fmt::Debug for TrackShapes {
 
 impl EnvConfig {
     /// The defaults for `track`: reward eq7, 20 ms control steps with 4 physics substeps,
-    /// episodes of at most 10,000 steps, start on the line.
+    /// episodes of at most 10,000 steps, start on the line, a stall (under 5 km/h of progress
+    /// for 2 s) ends an episode.
     pub fn new(track: Track) -> Self {
         let shapes = Arc::new(TrackShapes::build(&track));
         let expert = Arc::new(ExpertPlan::new(&track, ExpertParams::default()));
@@ -80,6 +93,8 @@ impl EnvConfig {
             perturb: 0.0,
             start_speed_kmh: 0.0,
             range_finder_angles: angles,
+            stall_time: DEFAULT_STALL_TIME,
+            stall_speed_kmh: DEFAULT_STALL_SPEED_KMH,
         }
     }
 
@@ -102,6 +117,12 @@ impl EnvConfig {
         if !(0.0..=300.0).contains(&self.start_speed_kmh) {
             return Err(SimError::invalid(format!("start_speed must be in [0, 300] km/h, got {}", self.start_speed_kmh)));
         }
+        if !(self.stall_time.is_finite() && (0.0..=3600.0).contains(&self.stall_time)) {
+            return Err(SimError::invalid(format!("stall_time must be in [0, 3600] s, got {}", self.stall_time)));
+        }
+        if !(self.stall_speed_kmh.is_finite() && (0.0..=100.0).contains(&self.stall_speed_kmh)) {
+            return Err(SimError::invalid(format!("stall_speed must be in [0, 100] km/h, got {}", self.stall_speed_kmh)));
+        }
         for a in self.range_finder_angles {
             if !(-std::f64::consts::PI - 1e-9..=std::f64::consts::PI + 1e-9).contains(&a) {
                 return Err(SimError::invalid(format!("range-finder angle {} deg is out of -180..180", a.to_degrees())));
@@ -122,8 +143,12 @@ pub struct EnvInfo {
     pub crashed: bool,
     pub off_track: bool,
     pub backwards: bool,
+    /// Under `stall_speed_kmh` of progress for `stall_time` (see [`EnvConfig::stall_time`]).
+    pub stalled: bool,
     /// Control steps since the reset.
     pub steps: u32,
+    /// Consecutive control steps so far under the stall speed.
+    pub slow_steps: u32,
 }
 
 /// What one step returns besides the observation.
@@ -284,7 +309,10 @@ impl Env {
         self.info.crashed = wall_contact || !upright || !finite;
         self.info.off_track = self.sensors.track_pos.abs() > 1.0;
         self.info.backwards = self.sensors.angle.cos() < 0.0;
-        let failed = self.info.crashed || self.info.off_track;
+        let progress_kmh = self.sensors.speed_x * self.sensors.angle.cos();
+        self.info.slow_steps = if progress_kmh < cfg.stall_speed_kmh { self.info.slow_steps + 1 } else { 0 };
+        self.info.stalled = cfg.stall_time > 0.0 && self.info.slow_steps as f64 * cfg.control_dt >= cfg.stall_time - 1e-9;
+        let failed = self.info.crashed || self.info.off_track || self.info.stalled;
         let terminated = failed || self.info.backwards;
         let truncated = !terminated && self.info.steps >= cfg.max_steps;
         let r = reward(

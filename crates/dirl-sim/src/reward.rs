@@ -1,7 +1,8 @@
 //! The DIRL paper's rewards, computed per step from the sensors.
 //!
 //! With `Vx` = speedX (km/h), `theta` = angle, `p` = trackPos and `fail` = the step ended the
-//! episode by a barrier contact or by leaving the road:
+//! episode by a barrier contact, by leaving the road or by a stall (no progress for
+//! `EnvConfig::stall_time`):
 //!
 //! **eq6** (the usual TORCS reward):
 //! `r = Vx cos(theta) - Vx |sin(theta)| - Vx |p| + C [fail]`, C = -200.

@@ -184,3 +184,44 @@ fn same_seed_same_sensors_with_1_and_2_threads() {
     // And the run is not trivially constant.
     assert!(a.iter().any(|x| *x != a[0]));
 }
+
+#[test]
+fn a_car_that_stands_still_for_two_seconds_has_failed() {
+    let track = Track::load("dirl-speedway").unwrap();
+    let env_with = |stall_time: f64| {
+        let mut cfg = EnvConfig::new(track.clone());
+        cfg.stall_time = stall_time;
+        Env::new(Arc::new(cfg), 3)
+    };
+    let mut env = env_with(2.0);
+    for step in 1..=100 {
+        let o = env.step([0.0, 0.0, 1.0]);
+        if step < 100 {
+            assert!(!o.terminated && !env.info().stalled, "ended at step {step}: {:?}", env.info());
+        } else {
+            assert!(o.terminated && env.info().stalled, "still running after 2 s: {:?}", env.info());
+            // The penalty, plus the car's last creep as it settles on its springs.
+            assert!((o.reward - env.config().reward_params.fail_penalty).abs() < 0.01, "reward {}", o.reward);
+        }
+    }
+    // Off: standing still goes on for ever.
+    let mut env = env_with(0.0);
+    for _ in 0..500 {
+        assert!(!env.step([0.0, 0.0, 1.0]).terminated);
+    }
+    // Driving away from the line at full throttle is never a stall, and slowing down is not
+    // one until the car has been slow for the whole window.
+    let mut env = env_with(2.0);
+    for _ in 0..300 {
+        assert!(!env.step([hold_axis(&env), 1.0, 0.0]).terminated, "{:?}", env.info());
+    }
+    let mut slow = 0;
+    loop {
+        let o = env.step([hold_axis(&env), 0.0, 1.0]);
+        slow = if env.sensors().speed_x < 5.0 { slow + 1 } else { 0 };
+        if o.terminated {
+            assert!(env.info().stalled && slow == 100, "{:?} after {slow} slow steps", env.info());
+            break;
+        }
+    }
+}
