@@ -41,7 +41,10 @@ fn stress(capacity: usize, writers: u64, samplers: u64, n: usize, steps: u64, fl
                             }
                             rows += 32;
                         }
-                        Err(dirl_replay::ReplayError::Starved(_)) => {}
+                        // Both transient while several writers lap a tiny ring: `len()` can
+                        // read 0 right after `is_empty()` was false (found by Miri; see
+                        // ReplayError::Empty).
+                        Err(dirl_replay::ReplayError::Starved(_) | dirl_replay::ReplayError::Empty) => {}
                         Err(e) => panic!("{e}"),
                     }
                 }
