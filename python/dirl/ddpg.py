@@ -5,7 +5,8 @@ Algorithms (`algo`):
 - `dirl`: the IL checkpoint's `PerceptionNet` is the encoder (frozen by default, or fine-tuned
   at `encoder_lr`); the actor has `ActionNet`'s structure and starts from its weights; the
   critic Q(features, action) starts random. Optionally `critic_warmup_steps` updates of the
-  critic alone before the actor learns.
+  critic alone before the actor learns, and (`il_anchor`) a pull of the actor towards the IL
+  actor, in TD3+BC's form.
 - `ddpg-features`: the same frozen IL encoder, a randomly initialised actor (isolates the value
   of the actor initialisation).
 - `ddpg`: the paper's "traditional DDPG": the same networks from random initialisation, trained
