@@ -115,16 +115,16 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
         if algo != "il":
             lap_eps.setdefault((track, name), []).append(fl)
         # The final policy, then (RL) the policy of its best greedy test drive (rl/best.pt).
-        for label, row in ((name, ev), (f"{name} (best test)", _eval_row(s, f"{policy}-best"))):
-            if row is ev or row:
-                rows.append({"seed": seed, "track": track_label(track), "algorithm": label,
-                             "training episodes": len(episodes), "first lap after episodes": "-" if fl is None else fl,
-                             "test steps": row.get("test steps", 0), "total reward": row.get("total reward", float("nan")),
-                             "return (300 steps)": row.get("return (300 steps)", float("nan")),
-                             "return (3000 steps)": row.get("return (3000 steps)", float("nan")),
-                             "lap time (s)": row.get("lap time (s)", float("nan")),
-                             "avg speed (km/h)": row.get("avg speed (km/h)", float("nan")),
-                             "track completed": row.get("track completed", "?")})
+        best = _eval_row(s, f"{policy}-best")
+        for label, row in [(name, ev)] + ([(f"{name} (best test)", best)] if best else []):
+            rows.append({"seed": seed, "track": track_label(track), "algorithm": label,
+                         "training episodes": len(episodes), "first lap after episodes": "-" if fl is None else fl,
+                         "test steps": row.get("test steps", 0), "total reward": row.get("total reward", float("nan")),
+                         "return (300 steps)": row.get("return (300 steps)", float("nan")),
+                         "return (3000 steps)": row.get("return (3000 steps)", float("nan")),
+                         "lap time (s)": row.get("lap time (s)", float("nan")),
+                         "avg speed (km/h)": row.get("avg speed (km/h)", float("nan")),
+                         "track completed": row.get("track completed", "?")})
         if reward == "eq7" and seed == 0 and episodes:
             curves.setdefault(track, {})[algo] = episodes
         if reward == "eq7" and algo in ("il", "dirl"):
@@ -189,7 +189,7 @@ def paper_claims(results, tracks, lap_eps, r300m, r3000m) -> list[dict]:
         dm = float(np.mean(de)) if de else None
         for base in ("ddpg", "amddpg"):
             if (t, base) not in lap_eps or (t, "dirl") not in lap_eps:
-                parts.append(f"{track_label(t)}: {base} or DIRL not run")
+                parts.append(f"{track_label(t)}: {base if (t, base) not in lap_eps else 'DIRL'} not run")
                 holds.append(False)
                 continue
             be = [x for x in lap_eps[(t, base)] if x is not None]
