@@ -194,7 +194,7 @@ class ActorCritic(nn.Module):
             next_act = self.actor_target(self.actor_encoder_target(nxt))
             if cfg.target_noise > 0:
                 eps = (torch.randn_like(next_act) * cfg.target_noise).clamp(-2.5 * cfg.target_noise, 2.5 * cfg.target_noise)
-                next_act = torch.max(torch.min(next_act + eps, _ACTION_HIGH.to(next_act)), _ACTION_LOW.to(next_act))
+                next_act = (next_act + eps).clamp(_ACTION_LOW.to(next_act), _ACTION_HIGH.to(next_act))
             next_feats = self.critic_encoder_target(nxt)
             q_next = self.critic_target(next_feats, next_act)
             if self.critic2_target is not None:
