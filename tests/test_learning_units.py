@@ -109,6 +109,69 @@ def test_one_update_changes_actor_and_critic_and_targets_follow_softly():
     assert not torch.equal(after[k], after[kt])
 
 
+def _image_batch(n=8, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    return {
+        "obs": torch.randint(0, 256, (n, 3, 64, 64), generator=g, dtype=torch.uint8),
+        "actions": torch.rand(n, 3, generator=g),
+        "rewards": torch.randn(n, generator=g),
+        "next_obs": torch.randint(0, 256, (n, 3, 64, 64), generator=g, dtype=torch.uint8),
+        "terminated": torch.zeros(n),
+    }
+
+
+def _changed(before: dict, after: dict, prefix: str) -> bool:
+    return any(k.startswith(prefix) and not torch.equal(after[k], before[k]) for k in after)
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_ddpg_from_pixels_trains_its_encoders(shared):
+    """Shared: one encoder (the critic's), which the actor reads and does not train; separate:
+    each has its own, and one update moves both."""
+    torch.manual_seed(0)
+    cfg = DDPGConfig(tau=0.01)
+    enc = {"critic_encoder": PerceptionNet(cfg.net)}
+    if not shared:
+        enc["actor_encoder"] = PerceptionNet(cfg.net)
+    agent = ActorCritic(cfg, cfg.net.feature_dim, shared_encoder=shared, **enc)
+    assert (agent.actor_encoder is agent.critic_encoder) == shared
+    actor_encoder_params = {id(p) for p in agent.actor_encoder.parameters()}
+    actor_opt_params = {id(p) for g in agent.actor_opt.param_groups for p in g["params"]}
+    assert (actor_encoder_params & actor_opt_params == set()) == shared
+    before = copy.deepcopy(agent.state_dict())
+    agent.update(_image_batch())
+    after = agent.state_dict()
+    for prefix in ("actor.", "actor_target.", "critic.", "critic_encoder.", "critic_encoder_target.",
+                   "actor_encoder.", "actor_encoder_target."):
+        assert _changed(before, after, prefix), f"{prefix} did not change"
+    if shared:  # the shared target moved by tau once, not twice
+        k = "critic_encoder.convs.0.weight"
+        kt = "critic_encoder_target.convs.0.weight"
+        moved = (after[kt] - before[kt]).abs().sum()
+        expected = (0.01 * (after[k] - before[kt])).abs().sum()
+        assert moved.item() == pytest.approx(expected.item(), rel=1e-4)
+    with pytest.raises(ValueError, match="shared encoder"):
+        ActorCritic(cfg, cfg.net.feature_dim, actor_encoder=PerceptionNet(cfg.net), shared_encoder=True)
+
+
+def test_perception_net_gives_the_same_features_whatever_the_memory_layout():
+    torch.manual_seed(0)
+    net = PerceptionNet()
+    x = torch.randint(0, 256, (4, 3, 64, 64), dtype=torch.uint8)
+    ref = net.fc(net.convs(x.float() / 255.0 - 0.5))
+    torch.testing.assert_close(net(x), ref, rtol=1e-5, atol=1e-5)
+
+
+def test_the_exploration_noise_default_depends_on_the_actor_initialisation():
+    from dirl.train import TrainConfig, exploration_noise
+
+    assert exploration_noise(TrainConfig(algo="dirl")) == 0.3
+    for algo in ("ddpg", "ddpg-features", "amddpg"):
+        assert exploration_noise(TrainConfig(algo=algo)) == 1.0
+    assert exploration_noise(TrainConfig(algo="ddpg", noise=0.5)) == 0.5
+    assert exploration_noise(TrainConfig(algo="dirl", noise=0.0)) == 0.0
+
+
 def test_the_il_anchor_pulls_the_actor_back_to_the_il_actor():
     """With a flat critic (dQ/da = 0) only the pull acts: an actor moved away from its IL
     actor comes back to it; without the anchor it stays where it is."""

@@ -10,8 +10,11 @@ Algorithms (`algo`):
 - `ddpg-features`: the same frozen IL encoder, a randomly initialised actor (isolates the value
   of the actor initialisation).
 - `ddpg`: the paper's "traditional DDPG": the same networks from random initialisation, trained
-  end to end from images (the actor and the critic each have a PerceptionNet; the ring stores
-  images).
+  end to end from images (the ring stores images). `pixel_encoder` "shared" (default): one
+  PerceptionNet, trained by the critic's loss, whose features (detached) the actor reads, the
+  form of DDPG from pixels in DrQ-v2 (Yarats et al. 2021; SAC-AE, Yarats et al. 2019, found the
+  actor's gradients in the encoder harmful); half the cost of "separate": the actor and the
+  critic each have their own PerceptionNet, the actor's trained by the actor's loss.
 - `amddpg`: aggregated multi-DDPG (Aggregated Multi-deep Deterministic Policy Gradient for
   Self-driving Policy, IOV 2018; Wu and Li 2020, Deep Ensemble Reinforcement Learning with
   Multiple DDPG): K sub-policies, each an actor-critic pair with its own targets and its own
@@ -45,6 +48,7 @@ import dirl
 from dirl.nets import ActionNet, Critic, ILNet, NetConfig, PerceptionNet, pick_device
 
 ALGOS = ("dirl", "ddpg-features", "ddpg", "amddpg")
+PIXEL_ENCODERS = ("shared", "separate")
 _ACTION_LOW = torch.as_tensor(dirl.envs.ACTION_LOW, dtype=torch.float32)
 _ACTION_HIGH = torch.as_tensor(dirl.envs.ACTION_HIGH, dtype=torch.float32)
 Progress = Callable[[str, dict], None]
@@ -101,6 +105,8 @@ class DDPGConfig:
     ou_sigma: tuple[float, float, float] = (0.3, 0.1, 0.05)
     ou_dt: float = 0.02
     amddpg_k: int = 3
+    pixel_encoder: str = "shared"
+    """ddpg only: "shared" (one encoder, trained by the critic) or "separate" (one each)."""
     critic_hidden: int = 256
     max_episode_steps: int = 1500
     """Episodes of the training cars are truncated after this many steps."""
@@ -155,25 +161,37 @@ class ActorCritic(nn.Module):
 
     def __init__(self, cfg: DDPGConfig, feature_dim: int, actor: ActionNet | None = None,
                  actor_encoder: nn.Module | None = None, critic_encoder: nn.Module | None = None,
-                 anchor: nn.Module | None = None):
+                 anchor: nn.Module | None = None, shared_encoder: bool = False):
+        """`shared_encoder`: the actor reads the critic encoder's features (detached), and
+        only the critic's loss trains that encoder; `actor_encoder` must then be None."""
         super().__init__()
+        if shared_encoder and actor_encoder is not None:
+            raise ValueError("a shared encoder is the critic's: pass no actor_encoder")
+        self.shared_encoder = shared_encoder
         self.actor = actor if actor is not None else ActionNet(cfg.net)
         self.anchor = anchor
         """The frozen IL policy the actor is pulled towards (on what the ring stores), or None."""
         if anchor is not None:
             anchor.requires_grad_(False)
         self.critic = Critic(feature_dim, 3, cfg.critic_hidden)
-        self.actor_encoder = actor_encoder or nn.Identity()
         self.critic_encoder = critic_encoder or nn.Identity()
         self.actor_target = copy.deepcopy(self.actor)
         self.critic_target = copy.deepcopy(self.critic)
-        self.actor_encoder_target = copy.deepcopy(self.actor_encoder)
         self.critic_encoder_target = copy.deepcopy(self.critic_encoder)
+        if shared_encoder:  # the same modules under both names
+            self.actor_encoder = self.critic_encoder
+            self.actor_encoder_target = self.critic_encoder_target
+        else:
+            self.actor_encoder = actor_encoder or nn.Identity()
+            self.actor_encoder_target = copy.deepcopy(self.actor_encoder)
         for m in (self.actor_target, self.critic_target, self.actor_encoder_target, self.critic_encoder_target):
             m.requires_grad_(False)
         self.critic2 = Critic(feature_dim, 3, cfg.critic_hidden) if cfg.twin_q else None
         self.critic2_target = copy.deepcopy(self.critic2).requires_grad_(False) if cfg.twin_q else None
-        self.actor_opt = torch.optim.Adam(list(self.actor.parameters()) + list(self.actor_encoder.parameters()), lr=cfg.actor_lr)
+        actor_params = list(self.actor.parameters())
+        if not shared_encoder:
+            actor_params += list(self.actor_encoder.parameters())
+        self.actor_opt = torch.optim.Adam(actor_params, lr=cfg.actor_lr)
         self.critic_opt = torch.optim.Adam(self.critic_parameters(), lr=cfg.critic_lr)
         self.cfg = cfg
         self.updates = 0
@@ -191,11 +209,11 @@ class ActorCritic(nn.Module):
         obs, act, rew = batch["obs"], batch["actions"], batch["rewards"]
         nxt, term = batch["next_obs"], batch["terminated"]
         with torch.no_grad():
-            next_act = self.actor_target(self.actor_encoder_target(nxt))
+            next_feats = self.critic_encoder_target(nxt)
+            next_act = self.actor_target(next_feats if self.shared_encoder else self.actor_encoder_target(nxt))
             if cfg.target_noise > 0:
                 eps = (torch.randn_like(next_act) * cfg.target_noise).clamp(-2.5 * cfg.target_noise, 2.5 * cfg.target_noise)
                 next_act = (next_act + eps).clamp(_ACTION_LOW.to(next_act), _ACTION_HIGH.to(next_act))
-            next_feats = self.critic_encoder_target(nxt)
             q_next = self.critic_target(next_feats, next_act)
             if self.critic2_target is not None:
                 q_next = torch.min(q_next, self.critic2_target(next_feats, next_act))
@@ -210,8 +228,9 @@ class ActorCritic(nn.Module):
         self.critic_opt.step()
         out = {"critic_loss": critic_loss.item(), "q": q.mean().item()}
         if train_actor:
-            feats_c = self.critic_encoder(obs).detach()
-            mu = self.act(obs)
+            # The critic's features from before its step, as in DrQ-v2: an encoder forward less.
+            feats_c = feats.detach()
+            mu = self.actor(feats_c) if self.shared_encoder else self.act(obs)
             q_mu = self.critic(feats_c, mu)
             if self.anchor is None:
                 actor_loss = -q_mu.mean()
@@ -227,7 +246,8 @@ class ActorCritic(nn.Module):
             self.actor_opt.step()
             out["actor_loss"] = actor_loss.item()
             soft_update(self.actor_target, self.actor, cfg.tau)
-            soft_update(self.actor_encoder_target, self.actor_encoder, cfg.tau)
+            if not self.shared_encoder:
+                soft_update(self.actor_encoder_target, self.actor_encoder, cfg.tau)
         soft_update(self.critic_target, self.critic, cfg.tau)
         if self.critic2 is not None:
             soft_update(self.critic2_target, self.critic2, cfg.tau)
@@ -242,6 +262,8 @@ class Learner:
     def __init__(self, cfg: DDPGConfig, il_net: ILNet | None, device: torch.device):
         if cfg.algo not in ALGOS:
             raise ValueError(f"unknown algo {cfg.algo!r}; expected one of {', '.join(ALGOS)}")
+        if cfg.pixel_encoder not in PIXEL_ENCODERS:
+            raise ValueError(f"unknown pixel_encoder {cfg.pixel_encoder!r}; expected one of {', '.join(PIXEL_ENCODERS)}")
         self.cfg = cfg
         self.device = device
         self.encoder: nn.Module | None = None
@@ -276,7 +298,9 @@ class Learner:
             self.agents = [ActorCritic(cfg, fdim)]
         elif cfg.algo == "amddpg":
             self.agents = [ActorCritic(cfg, fdim) for _ in range(cfg.amddpg_k)]
-        else:  # ddpg from pixels
+        elif cfg.pixel_encoder == "shared":  # ddpg from pixels
+            self.agents = [ActorCritic(cfg, fdim, critic_encoder=PerceptionNet(cfg.net), shared_encoder=True)]
+        else:
             self.agents = [ActorCritic(cfg, fdim, actor_encoder=PerceptionNet(cfg.net), critic_encoder=PerceptionNet(cfg.net))]
         for a in self.agents:
             a.to(device)

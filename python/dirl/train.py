@@ -55,12 +55,16 @@ class TrainConfig:
     eval_every: int = field(default=10_000, metadata={"help": "a greedy test drive every this many RL env steps, and one before learning (0: none)"})
     critic_warmup: int = field(default=4000, metadata={"help": "critic-only updates before the actor learns (0: none)"})
     encoder_lr: float = field(default=0.0, metadata={"help": "fine-tune the IL encoder at this rate (0: frozen)"})
-    noise: float = field(default=0.3, metadata={"help": "initial scale of the OU exploration noise (falls to a tenth over the run)"})
+    noise: float = field(default=-1.0, metadata={"help": "initial scale of the OU exploration noise (falls to a tenth over the run); "
+                                                  "negative: 0.3 for dirl (it starts from a policy that drives), the literature's 1.0 "
+                                                  "for actors from random initialisation (at 0.3 their brake, 0.5 at initialisation, "
+                                                  "holds the car still)"})
     actor_lr: float = field(default=1e-4, metadata={"help": "actor learning rate"})
     reward_scale: float = field(default=1.0, metadata={"help": "the learner's rewards are the env's times this (logs keep the env's)"})
     tau: float = field(default=0.005, metadata={"help": "soft target update rate (DDPGConfig keeps the literature's 0.001)"})
     twin_q: bool = field(default=False, metadata={"help": "TD3's clipped double Q (two critics, the smaller target)"})
     target_noise: float = field(default=0.0, metadata={"help": "TD3's target policy smoothing noise (0: off)"})
+    pixel_encoder: str = field(default="shared", metadata={"help": "ddpg: shared (one encoder trained by the critic, DrQ-v2's form) or separate (actor and critic each their own)"})
     il_anchor: float = field(default=10.0, metadata={"help": "dirl: weight of the pull towards the IL actor (TD3+BC form; 0: plain DDPG)"})
     threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
     checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
@@ -120,6 +124,13 @@ def apply(cfg: TrainConfig, d: dict) -> TrainConfig:
     return dataclasses.replace(cfg, **d)
 
 
+def exploration_noise(cfg: TrainConfig) -> float:
+    """The initial OU noise scale: `--noise`, or when negative 0.3 for dirl and 1.0 otherwise."""
+    if cfg.noise >= 0:
+        return cfg.noise
+    return 0.3 if cfg.algo == "dirl" else 1.0
+
+
 def validate(cfg: TrainConfig) -> None:
     import dirl
 
@@ -130,6 +141,10 @@ def validate(cfg: TrainConfig) -> None:
     for name in ("il_labels", "num_envs", "eval_steps"):
         if getattr(cfg, name) < 1:
             raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")
+    from dirl.ddpg import PIXEL_ENCODERS
+
+    if cfg.pixel_encoder not in PIXEL_ENCODERS:
+        raise SystemExit(f"--pixel-encoder must be one of {', '.join(PIXEL_ENCODERS)}, got {cfg.pixel_encoder!r}")
     if cfg.steps < 1 and cfg.episodes < 1:
         raise SystemExit("--steps or --episodes must be at least 1")
 
@@ -231,11 +246,12 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     from dirl.storage import load_generation, save_checkpoint, save_generation
 
     algo = "ddpg" if cfg.algo == "ddpg" else cfg.algo
+    noise = exploration_noise(cfg)
     dcfg = DDPGConfig(algo=algo, track=cfg.track, reward=cfg.reward, seed=cfg.seed, device=cfg.device,
                       num_envs=cfg.num_envs, total_steps=cfg.steps if cfg.steps > 0 else 10**12,
                       episodes=cfg.episodes, critic_warmup_steps=cfg.critic_warmup, encoder_lr=cfg.encoder_lr,
                       threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps),
-                      noise_start=cfg.noise, noise_end=0.1 * cfg.noise, actor_lr=cfg.actor_lr,
+                      noise_start=noise, noise_end=0.1 * noise, actor_lr=cfg.actor_lr, pixel_encoder=cfg.pixel_encoder,
                       eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale, il_anchor=cfg.il_anchor,
                       tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise)
     if cfg.quick:
