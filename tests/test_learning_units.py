@@ -335,3 +335,10 @@ def test_a_corrupt_newest_checkpoint_generation_falls_back_to_the_previous_one(t
     (tmp_path / "replay.previous.bin").write_bytes(b"")
     with pytest.raises(CorruptFileError, match="no checkpoint generation"):
         load_generation(tmp_path, logs.append)
+
+
+def test_denormals_are_flushed_once_the_networks_are_imported():
+    """dirl.nets turns on flush-to-zero (denormals made DDPG updates 2.5x slower)."""
+    import dirl.nets  # noqa: F401
+
+    assert (torch.tensor([1e-39]) * 1.0).item() == 0.0

@@ -29,6 +29,13 @@ try:
 except Exception:  # a torch without dynamo: nothing to protect against
     pass
 
+# Flush denormal floats to zero. As DDPG from pixels trains, some values in its backward pass
+# become denormal, which x86 handles in microcode: one update became 2.5x slower (65 ms against
+# 26 ms with 2 threads, measured on a 10,000-step checkpoint). The flag lives in each thread's
+# MXCSR register and new threads inherit it, so it is set here, before PyTorch starts its
+# thread pool (a pool started earlier keeps denormals on its worker threads).
+torch.set_flush_denormal(True)
+
 
 @dataclass(frozen=True)
 class NetConfig:

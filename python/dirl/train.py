@@ -93,7 +93,10 @@ def parse_args(argv: list[str] | None = None) -> TrainConfig:
         cfg = apply(cfg, load_config_file(ns["config"]))
     given = {k: v for k, v in ns.items() if v is not None}
     if given.get("resume"):
-        cfg = apply(cfg, json.loads((Path(given["resume"]) / "config.json").read_text()))
+        saved = json.loads((Path(given["resume"]) / "config.json").read_text())
+        # Runs from before the option had an encoder each; their checkpoints load only so.
+        saved.setdefault("pixel_encoder", "separate")
+        cfg = apply(cfg, saved)
     cfg = apply(cfg, given)
     if cfg.quick and not given.get("resume"):  # a resumed run's config.json is already resolved
         cfg = apply(cfg, {k: v for k, v in QUICK.items() if k not in given})
