@@ -63,6 +63,10 @@ def first_lap_episodes(summary: dict) -> int | None:
 
 
 PAPER_ALGOS = ("ddpg", "amddpg", "dirl")
+PAPER_STEPS = 20_000
+"""RL env steps a run in `paper` unless `--steps`: sized so that its eleven RL runs fit the
+2-hour aim on 2 CPU cores (DDPG from pixels learns at ~18 env steps/s there; docs/learning.md
+has the timings). `dirl.train` alone defaults to 40,000."""
 
 
 def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int | None, progress: bool,
@@ -302,7 +306,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--quick", action="store_true", help="tiny budgets (a few minutes; CI runs this)")
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--tracks", default="", help="comma-separated tracks (default: g-track-1 or dirl-speedway, dirl-technical, dirl-spirals)")
-    p.add_argument("--steps", type=int, default=0, help="RL steps per run (default: dirl.train's)")
+    p.add_argument("--steps", type=int, default=0, help=f"paper: RL env steps per run (default {PAPER_STEPS:,}; --quick: a few hundred)")
     p.add_argument("--methods", default="dagger,bc", help="il: dagger, bc or both")
     p.add_argument("--dagger-rounds", type=int, default=None, help="il: rounds after the demonstrations (default 5)")
     p.add_argument("--expert-speed", type=float, default=None, help="il: the demonstrator's fraction of the expert's speed (default 0.7)")
@@ -324,7 +328,8 @@ def main(argv: list[str] | None = None) -> None:
         algos = tuple(x.strip() for x in a.algos.split(",") if x.strip())
         if unknown := [x for x in algos if x not in PAPER_ALGOS]:
             p.error(f"--algos: unknown {', '.join(unknown)}; expected some of {', '.join(PAPER_ALGOS)}")
-        path = run_paper(tracks, a.seeds, a.quick, out, a.steps or None, a.progress, a.il_from, algos)
+        steps = a.steps or (None if a.quick else PAPER_STEPS)
+        path = run_paper(tracks, a.seeds, a.quick, out, steps, a.progress, a.il_from, algos)
     print(f"[dirl] experiment report: {path}")
 
 
