@@ -5,7 +5,8 @@ On three tracks (TORCS's g-track-1 when it can be found — ../shared/tracks, $D
 or an installed torcs-data — else dirl-speedway; then dirl-technical and dirl-spirals, or
 `--tracks`): IL (DAgger), DDPG (from pixels), AMDDPG and DIRL with reward eq7, plus DIRL with
 eq6 and eq6-limit50 on the first track; `--seeds N` repeats with seeds 0..N-1. One IL stage per
-track and seed is trained and shared by IL, DIRL and AMDDPG. Writes `experiment.md` with the
+track and seed is trained and shared by IL, DIRL and AMDDPG; each RL run has 20,000 env steps
+unless `--steps` (about 90 minutes in all on 2 CPU cores). Writes `experiment.md` with the
 figures, the Table 7 analogue and, beside each of the paper's claims, what this run measured.
 
 `il` trains, on each track (g-track-1 and the built-in tracks by default), DAgger (beta 1, then
