@@ -337,8 +337,13 @@ def test_a_corrupt_newest_checkpoint_generation_falls_back_to_the_previous_one(t
         load_generation(tmp_path, logs.append)
 
 
-def test_denormals_are_flushed_once_the_networks_are_imported():
-    """dirl.nets turns on flush-to-zero (denormals made DDPG updates 2.5x slower)."""
-    import dirl.nets  # noqa: F401
+def test_flush_denormals_turns_on_flush_to_zero():
+    """dirl's commands call it (denormals made DDPG updates 2.5x slower); importing does not."""
+    from dirl.nets import flush_denormals
 
-    assert (torch.tensor([1e-39]) * 1.0).item() == 0.0
+    assert (torch.tensor([1e-39]) * 1.0).item() != 0.0  # imported, not yet called
+    try:
+        flush_denormals()
+        assert (torch.tensor([1e-39]) * 1.0).item() == 0.0
+    finally:  # the flag is process-wide: leave it as the other tests expect it
+        torch.set_flush_denormal(False)

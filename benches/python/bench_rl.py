@@ -20,7 +20,7 @@ import torch
 
 import dirl
 from dirl.ddpg import DDPGConfig, train_ddpg
-from dirl.nets import ILNet
+from dirl.nets import ILNet, flush_denormals
 
 
 def collect_only(cfg: DDPGConfig, il_net: ILNet, steps: int) -> float:
@@ -44,6 +44,7 @@ def main() -> None:
     p.add_argument("--threaded", action=argparse.BooleanOptionalAction, default=True,
                    help="collect in a background thread while learning (dirl.train's default)")
     args = p.parse_args()
+    flush_denormals()  # as dirl.train does
     torch.manual_seed(0)
     torch.set_num_threads(2)
     il_net = ILNet().eval()

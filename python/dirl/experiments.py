@@ -317,6 +317,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", default="", help="output folder (default runs/experiments/paper__<timestamp>)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
     a = p.parse_args(argv)
+    from dirl.nets import flush_denormals
+
+    flush_denormals()
     default = default_tracks()
     if a.experiment == "il":
         default = [default[0]] + [t for t in dirl.list_tracks() if t not in default[:1]]

@@ -29,12 +29,6 @@ try:
 except Exception:  # a torch without dynamo: nothing to protect against
     pass
 
-# Flush denormal floats to zero. As DDPG from pixels trains, some values in its backward pass
-# become denormal, which x86 handles in microcode: one update became 2.5x slower (65 ms against
-# 26 ms with 2 threads, measured on a 10,000-step checkpoint). The flag lives in each thread's
-# MXCSR register and new threads inherit it, so it is set here, before PyTorch starts its
-# thread pool (a pool started earlier keeps denormals on its worker threads).
-torch.set_flush_denormal(True)
 
 
 @dataclass(frozen=True)
@@ -135,6 +129,17 @@ class Critic(nn.Module):
 
     def forward(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([features, actions], dim=1)).squeeze(1)
+
+
+def flush_denormals() -> None:
+    """Turns on flush-to-zero for this process. As DDPG from pixels trains, some values in its
+    backward pass become denormal, which x86 handles in microcode: one update became 2.5x
+    slower (65 ms against 26 ms with 2 threads, on a 10,000-step checkpoint). The flag lives in
+    each thread's MXCSR register and threads started later inherit it, so call this first thing
+    in a training process, before PyTorch starts its thread pool (a pool started earlier keeps
+    denormals on its workers). dirl's commands do; importing dirl does not, because the flag is
+    global processor state that other code may not expect (hypothesis refuses to run under it)."""
+    torch.set_flush_denormal(True)
 
 
 def pick_device(name: str = "auto") -> torch.device:

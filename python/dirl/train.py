@@ -503,6 +503,9 @@ def run(cfg: TrainConfig) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
+    from dirl.nets import flush_denormals
+
+    flush_denormals()
     cfg = parse_args(argv)
     try:
         run(cfg)
