@@ -66,7 +66,7 @@ def first_lap_episodes(summary: dict) -> int | None:
 PAPER_ALGOS = ("ddpg", "amddpg", "dirl")
 PAPER_STEPS = 20_000
 """RL env steps a run in `paper` unless `--steps`: sized so that its eleven RL runs fit the
-2-hour aim on 2 CPU cores (DDPG from pixels learns at ~18 env steps/s there; docs/learning.md
+2-hour aim on 2 CPU cores (DDPG from pixels learns at ~25 env steps/s there; docs/learning.md
 has the timings). `dirl.train` alone defaults to 40,000."""
 
 
