@@ -30,7 +30,6 @@ except Exception:  # a torch without dynamo: nothing to protect against
     pass
 
 
-
 @dataclass(frozen=True)
 class NetConfig:
     """Shapes of the IL network."""
