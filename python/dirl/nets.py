@@ -83,8 +83,9 @@ class PerceptionNet(nn.Module):
         if images.dim() != 4 or images.shape[1] != 3:
             raise ValueError(f"images must be (N, 3, H, W), got {tuple(images.shape)}")
         # Channels-last input: oneDNN's convolutions on the CPU run 1.3-1.6x faster on it
-        # (measured: batch 32, forward and backward); the results are the same.
-        x = (images.float() / 255.0 - 0.5).contiguous(memory_format=torch.channels_last)
+        # (measured: batch 32, forward and backward); the results are the same. The layout is
+        # changed on the uint8 images (a quarter of the bytes); the float ops keep it.
+        x = images.contiguous(memory_format=torch.channels_last).float() / 255.0 - 0.5
         return self.fc(self.convs(x))
 
 
