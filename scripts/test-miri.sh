@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Runs the replay ring under Miri (nightly Rust's interpreter that detects undefined
 # behaviour and data races): crates/dirl-replay/tests/miri.rs (small versions of the ring's
-# tests, real threads included) and the crate's doctest. The crate has no `unsafe` of its own
-# (#![forbid(unsafe_code)]); Miri checks what it is built on (atomics, bytemuck casts, rayon)
-# and the protocol's use of them. Each test runs with $DIRL_MIRI_SEEDS schedules
+# tests, real threads included) and the crate's doctest. The crate's only `unsafe` (a prefetch
+# hint and madvise, #![deny(unsafe_code)] elsewhere) is compiled out under Miri; Miri checks
+# the rest, what it is built on (atomics, bytemuck casts, rayon) and the protocol's use of them. Each test runs with $DIRL_MIRI_SEEDS schedules
 # (default 0..4: Miri's thread scheduler and weak-memory emulation are seeded).
 #
 # Flags: Tree Borrows, because crossbeam-epoch (under rayon) breaks the stricter Stacked

@@ -273,6 +273,13 @@ def test_sample_never_changes_arrays_still_referenced():
         np.testing.assert_array_equal(v, kept_copy[k])
     np.testing.assert_array_equal(view, view_copy)
     assert weak() is None or np.array_equal(weak(), weak_copy)  # freed, or unchanged
+    # An array made read-only and dropped is not handed out again to be written.
+    s = ring.sample(16)
+    s["rewards"].flags.writeable = False
+    del s
+    s = ring.sample(16)
+    assert all(v.flags.writeable for v in s.values())
+    st.check(s)
     # A result of another batch size is fresh and complete.
     s = ring.sample(5)
     assert s["obs"].shape == (5, *IMG)

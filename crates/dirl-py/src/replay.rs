@@ -282,12 +282,10 @@ impl PyReplayRing {
         let Some(spare) = self.spare.lock().unwrap_or_else(|e| e.into_inner()).take() else {
             return Ok(None);
         };
-        let weak_refs = py.import("weakref")?.getattr("getweakrefcount")?;
         for a in &spare {
-            let a = a.bind(py);
             // SAFETY: `a` is a live object (we hold a strong reference) and the GIL is held.
             let refs = unsafe { pyo3::ffi::Py_REFCNT(a.as_ptr()) };
-            if refs != 1 || weak_refs.call1((a,))?.extract::<usize>()? != 0 {
+            if refs != 1 {
                 return Ok(None);
             }
         }
@@ -296,20 +294,26 @@ impl PyReplayRing {
         let rows: [&[usize]; 7] = [shape, &ad, &[], shape, &[], &[], &[]];
         let fits = |i: usize| {
             let a = spare[i].bind(py);
-            match i {
-                0 | 3 => writable::<T>(a, b, rows[i]),
-                1 | 2 => writable::<f32>(a, b, rows[i]),
-                4 | 5 => writable::<bool>(a, b, rows[i]),
-                _ => writable::<i64>(a, b, rows[i]),
-            }
+            let fits = match i {
+                0 | 3 => exact::<T>(a, Some(b), rows[i]),
+                1 | 2 => exact::<f32>(a, Some(b), rows[i]),
+                4 | 5 => exact::<bool>(a, Some(b), rows[i]),
+                _ => exact::<i64>(a, Some(b), rows[i]),
+            };
+            // Not borrowed elsewhere: a borrow holds a reference, and ours is the only one.
+            fits.is_some_and(|u| unobserved_and_writeable(&u))
         };
         Ok((0..7).all(fits).then_some(spare))
     }
 }
 
-/// Whether `a` is a writeable C-contiguous `(b, *row)` array of `T` (not borrowed elsewhere).
-fn writable<T: Element>(a: &Bound<'_, PyAny>, b: usize, row: &[usize]) -> bool {
-    exact::<T>(a, Some(b), row).is_some_and(|u| u.cast::<PyArrayDyn<T>>().is_ok_and(|t| t.try_readwrite().is_ok()))
+/// Whether no weak reference to `a` exists (its weak reference list is empty, what
+/// `weakref.getweakrefcount` reads) and numpy lets it be written (its WRITEABLE flag): read
+/// from the array object without calling into Python.
+fn unobserved_and_writeable(a: &Bound<'_, PyUntypedArray>) -> bool {
+    // SAFETY: `a` is a live numpy array (we hold a reference) and the GIL is held.
+    let fields = unsafe { &(*a.as_array_ptr()).fields };
+    fields.weakreflist.is_null() && fields.flags & numpy::npyffi::NPY_ARRAY_WRITEABLE != 0
 }
 
 /// `out[k]` as a writeable `(b, *row)` array of `T`, or an error naming the problem.

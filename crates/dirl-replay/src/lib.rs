@@ -2,9 +2,12 @@
 //!
 //! Collection (env stepping, inference) and learning run on different cores at once: writers
 //! insert with one atomic `fetch_add` and per-slot sequence numbers, samplers gather with
-//! seqlock reads and retry, and neither ever waits for the other. The crate has no `unsafe`:
-//! slot storage is a flat array of `AtomicU64` words, so torn reads are impossible to *use*
-//! (they are detected and redrawn) and are not undefined behaviour either (Miri-friendly).
+//! seqlock reads and retry, and neither ever waits for the other. Slot storage is a flat
+//! array of `AtomicU64` words, so torn reads are impossible to *use* (they are detected and
+//! redrawn) and are not undefined behaviour either (Miri-friendly). The crate's only `unsafe`
+//! is two hints, to the hardware and to the kernel, neither of which changes what memory
+//! holds: the gather's prefetch instruction (x86-64) and `madvise(MADV_HUGEPAGE)` on the
+//! storage (Linux); both are compiled out under Miri and loom.
 //!
 //! # Layout: each observation stored once
 //!
@@ -62,16 +65,19 @@
 //!
 //! All `B` positions are drawn first (into the `indices` output: nothing is allocated), then
 //! gathered in one pass, then rejected rows are redrawn one by one in row order. The gather
-//! works on chunks of 32 rows: a *touch* pass first loads (and discards) the cache lines the
-//! rows will need, with independent loads, so that the ~5 cache misses of a row (slot line,
-//! `obs` slot line, frames) overlap across rows instead of being serialised behind each
-//! row's copy; then each row is copied once, straight into the output, and validated by
+//! is software-pipelined: while row `r` is copied, the lines of row `r + 4`'s two frames and
+//! the first line of row `r + 8`'s slot (its `obs_ptr`, needed to find the `obs` frame) are
+//! prefetched, so that a row's ~20 cache misses (128-float features) overlap with the copies
+//! before it instead of stalling them; prefetches, unlike loads, do not hold up the copies
+//! behind them. Each row is copied once, straight into the output, and validated by
 //! re-reading the two sequence numbers (no second pass over the data). Copies go word to
-//! word with relaxed atomic loads (four at a time), which do not vectorise: one core then
-//! copies slower than `memcpy`, so batches of at least 1 MiB of frames are split in halves
-//! gathered on two threads with `rayon::join` (the global rayon pool; `RAYON_NUM_THREADS`
-//! applies). Small batches stay on the calling thread: waking a pool thread costs more than
-//! it saves there.
+//! word with relaxed atomic loads (eight at a time, on fixed-size arrays), which do not
+//! vectorise: one core then copies slower than `memcpy`, so batches of at least 1 MiB of
+//! frames are split in halves gathered on two threads with `rayon::join` (the global rayon
+//! pool; `RAYON_NUM_THREADS` applies). Small batches stay on the calling thread: waking a
+//! pool thread costs more than it saves there. The storage asks for transparent huge pages
+//! (one TLB entry for 2 MiB, where random slot reads would otherwise miss the TLB nearly
+//! every time).
 //!
 //! The protocol is model-checked with loom (`tests/loom.rs`, `scripts/test-loom.sh`) and
 //! stress-tested with real threads (`tests/stress.rs`).
@@ -113,7 +119,7 @@
 //! }).unwrap();
 //! assert!(r.iter().zip(&te).all(|(&r, &t)| t == (r == 2.0)));
 //! ```
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
 mod error;
 mod io;

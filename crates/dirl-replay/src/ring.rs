@@ -151,15 +151,12 @@ const IS_TRANSITION: u64 = 1 << 34;
 /// Word 0 of a ghost slot (it holds only a frame).
 const NO_OBS: u64 = u64::MAX;
 
-/// Rows a sampler prepares (touches) and then copies at a time: a chunk of small frames
-/// stays in L1/L2 between the two passes.
-#[cfg(not(loom))]
-const CHUNK: usize = 32;
-#[cfg(loom)]
-const CHUNK: usize = 1;
-/// Slots of at most this many words are touched line by line before they are copied.
-#[cfg(not(loom))]
-const TOUCH_ALL_MAX_WORDS: usize = 512;
+/// Rows ahead of the row being copied whose frames are prefetched; the slot lines (which
+/// hold `obs_ptr`, needed to find the `obs` frame) are prefetched twice as far ahead.
+const AHEAD: usize = 4;
+/// Slots of at most this many words are prefetched line by line; of larger ones (images)
+/// only the first line: the hardware prefetcher streams the rest well.
+const PREFETCH_ALL_MAX_WORDS: usize = 512;
 /// Batches of at least this many frame bytes (obs + next_obs) are gathered on two threads.
 /// Under Miri a small batch takes that path too, so that Miri checks it in reasonable time.
 #[cfg(not(loom))]
@@ -206,6 +203,35 @@ impl std::fmt::Debug for ReplayRing {
     }
 }
 
+/// `n` zeroed words, written (so resident) before they are returned. On Linux the storage is
+/// first marked for transparent huge pages (`MADV_HUGEPAGE`): sampling reads random slots all
+/// over a ring of tens or hundreds of megabytes, and with 4 KiB pages nearly every slot read
+/// is also a TLB miss (numpy marks its large arrays the same way, so SB3's buffers get huge
+/// pages too). Best effort: a kernel without THP, or in `never` mode, ignores the advice.
+fn alloc_words(n: usize) -> Box<[AtomicU64]> {
+    let mut words: Vec<AtomicU64> = Vec::with_capacity(n);
+    #[cfg(all(target_os = "linux", not(loom), not(miri)))]
+    advise_huge_pages(words.as_ptr() as usize, n * 8);
+    words.extend((0..n).map(|_| AtomicU64::new(0)));
+    words.into_boxed_slice()
+}
+
+/// `madvise(MADV_HUGEPAGE)` on the 2 MiB-aligned part of `[start, start + len)`.
+#[cfg(all(target_os = "linux", not(loom), not(miri)))]
+fn advise_huge_pages(start: usize, len: usize) {
+    const HUGE: usize = 2 << 20;
+    let (first, end) = (start.next_multiple_of(HUGE), (start + len) / HUGE * HUGE);
+    if first < end {
+        // SAFETY: the range lies inside one live allocation of ours, and MADV_HUGEPAGE only
+        // tells the kernel how to back it: it never changes the memory's contents or
+        // validity. The result is ignored on purpose (advice only).
+        #[allow(unsafe_code)]
+        unsafe {
+            libc::madvise(first as *mut libc::c_void, end - first, libc::MADV_HUGEPAGE)
+        };
+    }
+}
+
 fn words_for(bytes: usize) -> usize {
     bytes.div_ceil(8)
 }
@@ -233,18 +259,19 @@ fn load_bytes(words: &[AtomicU64], out: &mut [u8]) {
     let whole = out.len() / 8 * 8;
     let (head, rem) = out.split_at_mut(whole);
     match bytemuck::try_cast_slice_mut::<u8, u64>(head) {
-        // The usual case (numpy's buffers are aligned): word to word, four at a time, so the
-        // loop is a plain run of independent loads and stores (atomic loads do not vectorise).
+        // The usual case (numpy's buffers are aligned): word to word, eight at a time on
+        // fixed-size arrays, so the loop is a plain run of independent loads and stores with
+        // no bounds checks (atomic loads do not vectorise).
         Ok(dst) => {
-            let mut d4 = dst.chunks_exact_mut(4);
-            let mut w4 = words.chunks_exact(4);
-            for (d, w) in (&mut d4).zip(&mut w4) {
-                d[0] = w[0].load(Ordering::Relaxed);
-                d[1] = w[1].load(Ordering::Relaxed);
-                d[2] = w[2].load(Ordering::Relaxed);
-                d[3] = w[3].load(Ordering::Relaxed);
+            let words = &words[..dst.len()];
+            let (d8, d_rest) = dst.as_chunks_mut::<8>();
+            let (w8, w_rest) = words.as_chunks::<8>();
+            for (d, w) in d8.iter_mut().zip(w8) {
+                for k in 0..8 {
+                    d[k] = w[k].load(Ordering::Relaxed);
+                }
             }
-            for (d, w) in d4.into_remainder().iter_mut().zip(w4.remainder()) {
+            for (d, w) in d_rest.iter_mut().zip(w_rest) {
                 *d = w.load(Ordering::Relaxed);
             }
         }
@@ -258,6 +285,39 @@ fn load_bytes(words: &[AtomicU64], out: &mut [u8]) {
         let b = w.load(Ordering::Relaxed).to_ne_bytes();
         let k = rem.len();
         rem.copy_from_slice(&b[..k]);
+    }
+}
+
+/// Asks for every cache line of `words` (a hint only: nothing is read). On x86-64 one
+/// prefetch instruction a line, which (unlike a load) does not hold up the copies behind it
+/// while the line is on its way; elsewhere a load a line whose value is dropped.
+#[cfg(not(loom))]
+#[inline(always)]
+fn prefetch_lines(words: &[AtomicU64]) {
+    let Some(first) = words.first() else { return };
+    #[cfg(all(target_arch = "x86_64", not(miri)))]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let base = first.as_ptr().cast::<i8>().cast_const();
+        let skew = base as usize % 64;
+        let lines = (skew + words.len() * 8).div_ceil(64);
+        for k in 0..lines {
+            // SAFETY: SSE is part of the x86-64 baseline (always enabled), and a prefetch
+            // neither reads nor writes memory as far as the program can tell: it cannot
+            // fault (whatever the address) and has no effect but on the caches.
+            #[allow(unsafe_code)]
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(base.wrapping_add(k * 64).wrapping_sub(skew))
+            };
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", not(miri))))]
+    {
+        let mut acc = first.load(Ordering::Relaxed);
+        for w in words.iter().step_by(8) {
+            acc ^= w.load(Ordering::Relaxed);
+        }
+        std::hint::black_box(acc);
     }
 }
 
@@ -321,7 +381,7 @@ impl ReplayRing {
         let total = capacity
             .checked_mul(stride)
             .ok_or_else(|| ReplayError::Config("capacity * observation size overflows".into()))?;
-        let data: Box<[AtomicU64]> = (0..total).map(|_| AtomicU64::new(0)).collect();
+        let data = alloc_words(total);
         Ok(Self {
             obs_shape: obs_shape.to_vec(),
             dtype,
@@ -532,7 +592,10 @@ impl ReplayRing {
         if meta1 & IS_TRANSITION == 0 || p >= a || a - p >= c {
             return false;
         }
-        let ppos = (p % c) as usize;
+        // `p % c` without a division: slot `pos` holds index `a` (`a % c == pos`) and
+        // `0 < a - p < c` (checked above).
+        let back = (a - p) as usize;
+        let ppos = if pos >= back { pos - back } else { pos + self.capacity - back };
         let pseq = self.seq(ppos);
         let sp = pseq.load(Ordering::Acquire);
         if sp != 2 * p + 2 {
@@ -568,56 +631,71 @@ impl ReplayRing {
         true
     }
 
-    /// Brings the cache lines `try_read` will need for the drawn slots `positions` closer,
-    /// with independent loads whose values are thrown away (a hint only: nothing here is
-    /// validated or used). Without it, a row's ~5 cache misses are dependent (sequence
-    /// number and metadata, then the `obs` slot, then the frames) and the out-of-order core
-    /// cannot reach the next row's loads behind a row's copy, so small-frame gathers are
-    /// latency-bound. Two passes: each slot's first line (holding `obs_ptr`), then every line
-    /// of both frames (only the first line of large frames, which stream well anyway).
+    /// Prefetches slot `pos`: its first line (sequence number and metadata) or, `whole`,
+    /// every line of it.
     #[cfg(not(loom))]
-    fn touch(&self, positions: &[i64]) {
-        let c = self.capacity as u64;
-        let mut obs_ptr = [0u64; CHUNK];
-        for (p, &pos) in obs_ptr.iter_mut().zip(positions) {
-            *p = self.slot(pos as usize)[0].load(Ordering::Relaxed);
+    #[inline(always)]
+    fn prefetch_slot(&self, pos: usize, whole: bool) {
+        let first = pos * self.stride;
+        let words = if whole && self.stride <= PREFETCH_ALL_MAX_WORDS { self.stride } else { 1 };
+        if let Some(slot) = self.data.get(first..first + words) {
+            prefetch_lines(slot);
         }
-        let step = if self.stride <= TOUCH_ALL_MAX_WORDS { 8 } else { self.stride };
-        let mut acc = 0u64;
-        for (&p, &pos) in obs_ptr.iter().zip(positions) {
-            // `p` may be garbage (a ghost's marker, a torn read): any slot is a valid hint.
-            for slot in [pos as usize, (p % c) as usize] {
-                let words = &self.data[slot * self.stride..(slot + 1) * self.stride];
-                for w in words.iter().step_by(step) {
-                    acc ^= w.load(Ordering::Relaxed);
-                }
-            }
+    }
+
+    /// Prefetches what `try_read` of slot `pos` will copy: its frame and, through its
+    /// `obs_ptr` (relaxed loads of the line prefetched earlier), the `obs` frame. Nothing is
+    /// validated: a garbage pointer (a ghost's marker, a torn read) only wastes a hint.
+    #[cfg(not(loom))]
+    #[inline(always)]
+    fn prefetch_frames(&self, pos: usize) {
+        self.prefetch_slot(pos, true);
+        // The `obs` slot's position as in `try_read`, without a division.
+        let a = (self.seq(pos).load(Ordering::Relaxed) / 2).wrapping_sub(1);
+        let back = a.wrapping_sub(self.slot(pos)[0].load(Ordering::Relaxed));
+        if back > 0 && back < self.capacity as u64 {
+            let back = back as usize;
+            self.prefetch_slot(if pos >= back { pos - back } else { pos + self.capacity - back }, true);
         }
-        std::hint::black_box(acc);
     }
 
     /// One attempt at every row of `out`: row `r` gets the transition in slot
     /// `out.indices[r]` (a position drawn by the caller), or `out.indices[r] = -1` if that
-    /// slot holds no complete transition. Large batches are split in two halves gathered on
-    /// two threads (rayon), recursively: a single core's copy loop is slower than the memory
+    /// slot holds no complete transition. Software-pipelined: while row `r` is copied, the
+    /// frames of row `r + AHEAD` and the slot line of row `r + 2 AHEAD` are on their way, so
+    /// a row's ~20 cache misses (small frames) overlap with the copies of the rows before it
+    /// instead of stalling them. Large batches are split in two halves gathered on two
+    /// threads (rayon), recursively: a single core's copy loop is slower than the memory
     /// system (atomic word copies do not vectorise), two cores are not.
     fn gather<T: ObsElement>(&self, out: &mut SampleOut<'_, T>) {
         let rows = out.rewards.len();
         #[cfg(not(loom))]
-        if rows >= 2 && rows * 2 * self.frame_bytes >= PARALLEL_MIN_BYTES {
-            let (mut lo, mut hi) = out.split_at(rows / 2, self.frame_elems, self.action_dim);
-            rayon::join(|| self.gather(&mut lo), || self.gather(&mut hi));
-            return;
+        {
+            if rows >= 2 && rows * 2 * self.frame_bytes >= PARALLEL_MIN_BYTES {
+                let (mut lo, mut hi) = out.split_at(rows / 2, self.frame_elems, self.action_dim);
+                rayon::join(|| self.gather(&mut lo), || self.gather(&mut hi));
+                return;
+            }
+            for &pos in out.indices.iter().take(2 * AHEAD) {
+                self.prefetch_slot(pos as usize, false);
+            }
+            for &pos in out.indices.iter().take(AHEAD) {
+                self.prefetch_frames(pos as usize);
+            }
         }
-        for start in (0..rows).step_by(CHUNK) {
-            let end = (start + CHUNK).min(rows);
+        for row in 0..rows {
             #[cfg(not(loom))]
-            self.touch(&out.indices[start..end]);
-            for row in start..end {
-                let pos = out.indices[row] as usize;
-                if !self.try_read(pos, row, out) {
-                    out.indices[row] = -1;
+            {
+                if let Some(&pos) = out.indices.get(row + 2 * AHEAD) {
+                    self.prefetch_slot(pos as usize, false);
                 }
+                if let Some(&pos) = out.indices.get(row + AHEAD) {
+                    self.prefetch_frames(pos as usize);
+                }
+            }
+            let pos = out.indices[row] as usize;
+            if !self.try_read(pos, row, out) {
+                out.indices[row] = -1;
             }
         }
     }
