@@ -7,7 +7,8 @@ Measures, for 64x64x3 uint8 images and for 128-float features: insertion (add of
 a step), sample(256) (obs, next_obs, actions, rewards, dones), and, for images, the bytes
 gathered per second against a plain numpy copy of the same size. Every ring is filled with
 random data before timing; the contenders are timed in turns (round-robin over the repeats).
-Prints a markdown table (medians of repeats).
+Prints a markdown table (medians of repeats). Its peer, Stable-Baselines3, is not a
+dependency of dirl: `pip install stable-baselines3` into the venv first.
 """
 
 from __future__ import annotations
@@ -76,7 +77,12 @@ def fill_ours(ring, shape, dtype, steps, rng):
 
 def sb3_buffer(capacity, shape, dtype):
     import gymnasium as gym
-    from stable_baselines3.common.buffers import ReplayBuffer
+
+    try:
+        from stable_baselines3.common.buffers import ReplayBuffer
+    except ImportError as e:
+        raise SystemExit("bench_replay.py compares against Stable-Baselines3's ReplayBuffer: "
+                         "pip install stable-baselines3 (not a dependency of dirl)") from e
 
     low, high = (0, 255) if dtype == np.uint8 else (-np.inf, np.inf)
     obs_space = gym.spaces.Box(low, high, shape, dtype)
