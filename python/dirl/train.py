@@ -248,7 +248,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     from dirl.report import write_csv
     from dirl.storage import load_generation, save_checkpoint, save_generation
 
-    algo = "ddpg" if cfg.algo == "ddpg" else cfg.algo
+    algo = cfg.algo
     noise = exploration_noise(cfg)
     dcfg = DDPGConfig(algo=algo, track=cfg.track, reward=cfg.reward, seed=cfg.seed, device=cfg.device,
                       num_envs=cfg.num_envs, total_steps=cfg.steps if cfg.steps > 0 else 10**12,
