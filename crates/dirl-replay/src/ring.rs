@@ -153,9 +153,11 @@ const NO_OBS: u64 = u64::MAX;
 
 /// Rows ahead of the row being copied whose frames are prefetched; the slot lines (which
 /// hold `obs_ptr`, needed to find the `obs` frame) are prefetched twice as far ahead.
+#[cfg(not(loom))]
 const AHEAD: usize = 4;
 /// Slots of at most this many words are prefetched line by line; of larger ones (images)
 /// only the first line: the hardware prefetcher streams the rest well.
+#[cfg(not(loom))]
 const PREFETCH_ALL_MAX_WORDS: usize = 512;
 /// Batches of at least this many frame bytes (obs + next_obs) are gathered on two threads.
 /// Under Miri a small batch takes that path too, so that Miri checks it in reasonable time.
