@@ -294,14 +294,14 @@ impl PyReplayRing {
         let rows: [&[usize]; 7] = [shape, &ad, &[], shape, &[], &[], &[]];
         let fits = |i: usize| {
             let a = spare[i].bind(py);
-            let fits = match i {
+            let same_layout = match i {
                 0 | 3 => exact::<T>(a, Some(b), rows[i]),
                 1 | 2 => exact::<f32>(a, Some(b), rows[i]),
                 4 | 5 => exact::<bool>(a, Some(b), rows[i]),
                 _ => exact::<i64>(a, Some(b), rows[i]),
             };
             // Not borrowed elsewhere: a borrow holds a reference, and ours is the only one.
-            fits.is_some_and(|u| unobserved_and_writeable(&u))
+            same_layout.is_some_and(|u| unobserved_and_writeable(&u))
         };
         Ok((0..7).all(fits).then_some(spare))
     }

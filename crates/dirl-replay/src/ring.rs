@@ -296,10 +296,10 @@ fn load_bytes(words: &[AtomicU64], out: &mut [u8]) {
 #[cfg(not(loom))]
 #[inline(always)]
 fn prefetch_lines(words: &[AtomicU64]) {
-    let Some(first) = words.first() else { return };
     #[cfg(all(target_arch = "x86_64", not(miri)))]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let Some(first) = words.first() else { return };
         let base = first.as_ptr().cast::<i8>().cast_const();
         let skew = base as usize % 64;
         let lines = (skew + words.len() * 8).div_ceil(64);
@@ -315,7 +315,7 @@ fn prefetch_lines(words: &[AtomicU64]) {
     }
     #[cfg(not(all(target_arch = "x86_64", not(miri))))]
     {
-        let mut acc = first.load(Ordering::Relaxed);
+        let mut acc = 0u64;
         for w in words.iter().step_by(8) {
             acc ^= w.load(Ordering::Relaxed);
         }
@@ -438,6 +438,13 @@ impl ReplayRing {
     /// Bytes held by the ring's slot storage.
     pub fn memory_bytes(&self) -> usize {
         self.data.len() * 8
+    }
+
+    /// The slot `back` (`< capacity`) absolute indices before the one in slot `pos`: `(a -
+    /// back) % capacity` for the `a` that slot `pos` holds, without a division.
+    #[inline]
+    fn slot_behind(&self, pos: usize, back: usize) -> usize {
+        if pos >= back { pos - back } else { pos + self.capacity - back }
     }
 
     /// The sequence number of slot `pos`.
@@ -594,10 +601,8 @@ impl ReplayRing {
         if meta1 & IS_TRANSITION == 0 || p >= a || a - p >= c {
             return false;
         }
-        // `p % c` without a division: slot `pos` holds index `a` (`a % c == pos`) and
-        // `0 < a - p < c` (checked above).
-        let back = (a - p) as usize;
-        let ppos = if pos >= back { pos - back } else { pos + self.capacity - back };
+        // `p % c` without a division: slot `pos` holds index `a` and `0 < a - p < c`.
+        let ppos = self.slot_behind(pos, (a - p) as usize);
         let pseq = self.seq(ppos);
         let sp = pseq.load(Ordering::Acquire);
         if sp != 2 * p + 2 {
@@ -656,8 +661,7 @@ impl ReplayRing {
         let a = (self.seq(pos).load(Ordering::Relaxed) / 2).wrapping_sub(1);
         let back = a.wrapping_sub(self.slot(pos)[0].load(Ordering::Relaxed));
         if back > 0 && back < self.capacity as u64 {
-            let back = back as usize;
-            self.prefetch_slot(if pos >= back { pos - back } else { pos + self.capacity - back }, true);
+            self.prefetch_slot(self.slot_behind(pos, back as usize), true);
         }
     }
 
