@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import random
 import statistics
 import threading
 import time
@@ -93,12 +94,20 @@ def sb3_buffer(capacity, shape, dtype):
 
 def interleaved(fns, calls, repeats):
     """Median seconds per call of each of `fns`, timed in turns (round-robin over the repeats)
-    so that the machine's drifts hit every contender alike."""
+    so that the machine's drifts hit every contender alike. The order of the turns is
+    shuffled every repeat (fixed seed): whoever follows a plain copy in the list runs slower
+    (on the AMD EPYC machine `dirl`, first in the list and so right after the 2-thread copy,
+    sampled features at 52 us a call against 45 us for an identical second entry), and a
+    fixed order, or a rotation of it, charges that to the same contender every time."""
     for f in fns.values():
         f()
     ts = {k: [] for k in fns}
+    order = random.Random(0)
     for _ in range(repeats):
-        for k, f in fns.items():
+        names = list(fns)
+        order.shuffle(names)
+        for k in names:
+            f = fns[k]
             t0 = time.perf_counter()
             for _ in range(calls):
                 f()

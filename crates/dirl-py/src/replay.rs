@@ -16,7 +16,8 @@ use numpy::prelude::*;
 use numpy::{Element, IxDyn, PyArray1, PyArrayDyn, PyReadwriteArrayDyn, PyUntypedArray};
 use pyo3::exceptions::{PyOSError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::intern;
+use pyo3::types::{PyDict, PyString, PyTuple};
 
 /// Independent writer lanes (`stream=` of `add_batch`): one per concurrently inserting thread.
 const LANES: usize = 16;
@@ -215,44 +216,43 @@ impl PyReplayRing {
         out: Option<Bound<'py, PyDict>>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let b = batch_size;
-        let mut dims = vec![b];
-        dims.extend_from_slice(self.ring.obs_shape());
-        let ad = self.ring.action_dim();
-        let own = out.is_none();
-        let d = match out {
-            Some(d) => d,
-            None => {
-                let d = PyDict::new(py);
-                if let Some(spare) = self.take_spare::<T>(py, b)? {
-                    for (k, a) in KEYS.iter().zip(spare) {
-                        d.set_item(k, a)?;
-                    }
-                } else {
-                    // Zeroed, so no uninitialised memory is ever seen by Rust or Python; the
-                    // cost is only paid when the previous arrays are still in use.
-                    d.set_item("obs", PyArrayDyn::<T>::zeros(py, IxDyn(&dims), false))?;
-                    d.set_item("actions", numpy::PyArray2::<f32>::zeros(py, [b, ad], false))?;
-                    d.set_item("rewards", PyArray1::<f32>::zeros(py, b, false))?;
-                    d.set_item("next_obs", PyArrayDyn::<T>::zeros(py, IxDyn(&dims), false))?;
-                    d.set_item("terminated", PyArray1::<bool>::zeros(py, b, false))?;
-                    d.set_item("truncated", PyArray1::<bool>::zeros(py, b, false))?;
-                    d.set_item("indices", PyArray1::<i64>::zeros(py, b, false))?;
-                }
-                d
+        let keys = keys(py);
+        let Some(d) = out else {
+            let arrays = match self.take_spare::<T>(py, b)? {
+                Some(spare) => spare.map(|a| a.into_bound(py)),
+                None => self.new_arrays::<T>(py, b),
+            };
+            {
+                // SAFETY: every array in `arrays` is one of ours that nothing else refers
+                // to (new, or checked by `take_spare`: no other reference, no weak one, so
+                // no view and no borrow either, and not shared with a Python thread while
+                // the GIL is released), C-contiguous, writeable and of the right dtype
+                // and shape: no other instance aliases its data while the slices live.
+                // Skipping numpy's borrow registry (two hash-map updates an array) is
+                // what this buys.
+                let mut so = unsafe { unaliased_out::<T>(&arrays)? };
+                let ring = &self.ring;
+                py.detach(|| ring.sample_into(&mut so)).map_err(to_py)?;
             }
+            let d = PyDict::new(py);
+            for (k, a) in keys.iter().zip(&arrays) {
+                d.set_item(k, a)?;
+            }
+            *self.spare.lock().unwrap_or_else(|e| e.into_inner()) = Some(arrays.map(Bound::unbind));
+            return Ok(d);
         };
-        let get = |k: &str| -> PyResult<Bound<'py, PyAny>> {
-            d.get_item(k)?.ok_or_else(|| PyValueError::new_err(format!("out has no key {k:?}")))
+        let get = |i: usize| -> PyResult<Bound<'py, PyAny>> {
+            d.get_item(keys[i])?.ok_or_else(|| PyValueError::new_err(format!("out has no key {:?}", KEYS[i])))
         };
-        let shape = self.ring.obs_shape();
+        let (shape, ad) = (self.ring.obs_shape(), self.ring.action_dim());
         let dt = self.ring.dtype().name();
-        let mut o = out_array::<T>(&get("obs")?, "obs", dt, b, shape)?;
-        let mut no = out_array::<T>(&get("next_obs")?, "next_obs", dt, b, shape)?;
-        let mut a = out_array::<f32>(&get("actions")?, "actions", "float32", b, &[ad])?;
-        let mut r = out_array::<f32>(&get("rewards")?, "rewards", "float32", b, &[])?;
-        let mut te = out_array::<bool>(&get("terminated")?, "terminated", "bool", b, &[])?;
-        let mut tr = out_array::<bool>(&get("truncated")?, "truncated", "bool", b, &[])?;
-        let mut ix = out_array::<i64>(&get("indices")?, "indices", "int64", b, &[])?;
+        let mut o = out_array::<T>(&get(0)?, "obs", dt, b, shape)?;
+        let mut a = out_array::<f32>(&get(1)?, "actions", "float32", b, &[ad])?;
+        let mut r = out_array::<f32>(&get(2)?, "rewards", "float32", b, &[])?;
+        let mut no = out_array::<T>(&get(3)?, "next_obs", dt, b, shape)?;
+        let mut te = out_array::<bool>(&get(4)?, "terminated", "bool", b, &[])?;
+        let mut tr = out_array::<bool>(&get(5)?, "truncated", "bool", b, &[])?;
+        let mut ix = out_array::<i64>(&get(6)?, "indices", "int64", b, &[])?;
         {
             let nc = |e: numpy::AsSliceError| PyValueError::new_err(e.to_string());
             let mut so = SampleOut {
@@ -268,11 +268,25 @@ impl PyReplayRing {
             py.detach(|| ring.sample_into(&mut so)).map_err(to_py)?;
         }
         drop((o, no, a, r, te, tr, ix));
-        if own {
-            let spare = KEYS.map(|k| d.get_item(k).ok().flatten().expect("set above").unbind());
-            *self.spare.lock().unwrap_or_else(|e| e.into_inner()) = Some(spare);
-        }
         Ok(d)
+    }
+
+    /// Zeroed arrays for a batch of `b`, in the order of `KEYS` (zeroed, so no
+    /// uninitialised memory is ever seen by Rust or Python; only paid when the previous
+    /// result's arrays are still in use).
+    fn new_arrays<'py, T: ObsElement + Element>(&self, py: Python<'py>, b: usize) -> [Bound<'py, PyAny>; 7] {
+        let mut dims = vec![b];
+        dims.extend_from_slice(self.ring.obs_shape());
+        let ad = self.ring.action_dim();
+        [
+            PyArrayDyn::<T>::zeros(py, IxDyn(&dims), false).into_any(),
+            numpy::PyArray2::<f32>::zeros(py, [b, ad], false).into_any(),
+            PyArray1::<f32>::zeros(py, b, false).into_any(),
+            PyArrayDyn::<T>::zeros(py, IxDyn(&dims), false).into_any(),
+            PyArray1::<bool>::zeros(py, b, false).into_any(),
+            PyArray1::<bool>::zeros(py, b, false).into_any(),
+            PyArray1::<i64>::zeros(py, b, false).into_any(),
+        ]
     }
 
     /// The previous result's arrays if they can be handed out again: nothing else refers to
@@ -314,6 +328,44 @@ fn unobserved_and_writeable(a: &Bound<'_, PyUntypedArray>) -> bool {
     // SAFETY: `a` is a live numpy array (we hold a reference) and the GIL is held.
     let fields = unsafe { &(*a.as_array_ptr()).fields };
     fields.weakreflist.is_null() && fields.flags & numpy::npyffi::NPY_ARRAY_WRITEABLE != 0
+}
+
+/// The dict keys of `KEYS` as interned Python strings (made once: a key built from a `&str`
+/// each call costs a string allocation and a hash).
+fn keys(py: Python<'_>) -> [&Bound<'_, PyString>; 7] {
+    [
+        intern!(py, "obs"),
+        intern!(py, "actions"),
+        intern!(py, "rewards"),
+        intern!(py, "next_obs"),
+        intern!(py, "terminated"),
+        intern!(py, "truncated"),
+        intern!(py, "indices"),
+    ]
+}
+
+/// Mutable slices of the arrays of a batch (in the order of `KEYS`), without numpy's
+/// borrow checks.
+///
+/// # Safety
+/// Each array must be a C-contiguous, writeable numpy array of the dtype its field wants
+/// (`T` for the observations), and no other `PyArray` instance nor any Python or native
+/// code may read or write its data while the returned slices live.
+unsafe fn unaliased_out<'a, T: Element>(arrays: &'a [Bound<'_, PyAny>; 7]) -> PyResult<SampleOut<'a, T>> {
+    let nc = |e: numpy::AsSliceError| PyValueError::new_err(e.to_string());
+    // SAFETY: each `as_slice_mut` needs that no other instance aliases the array's data and
+    // nothing modifies it meanwhile, which is this function's own precondition.
+    unsafe {
+        Ok(SampleOut {
+            obs: arrays[0].cast::<PyArrayDyn<T>>()?.as_slice_mut().map_err(nc)?,
+            actions: arrays[1].cast::<PyArrayDyn<f32>>()?.as_slice_mut().map_err(nc)?,
+            rewards: arrays[2].cast::<PyArrayDyn<f32>>()?.as_slice_mut().map_err(nc)?,
+            next_obs: arrays[3].cast::<PyArrayDyn<T>>()?.as_slice_mut().map_err(nc)?,
+            terminated: arrays[4].cast::<PyArrayDyn<bool>>()?.as_slice_mut().map_err(nc)?,
+            truncated: arrays[5].cast::<PyArrayDyn<bool>>()?.as_slice_mut().map_err(nc)?,
+            indices: arrays[6].cast::<PyArrayDyn<i64>>()?.as_slice_mut().map_err(nc)?,
+        })
+    }
 }
 
 /// `out[k]` as a writeable `(b, *row)` array of `T`, or an error naming the problem.

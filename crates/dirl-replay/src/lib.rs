@@ -77,7 +77,12 @@
 //! pool; `RAYON_NUM_THREADS` applies). Small batches stay on the calling thread: waking a
 //! pool thread costs more than it saves there. The storage asks for transparent huge pages
 //! (one TLB entry for 2 MiB, where random slot reads would otherwise miss the TLB nearly
-//! every time).
+//! every time). Slots start on cache lines and are padded to whole lines (a 128-float slot
+//! is 552 bytes of words, 576 with the padding: 9 lines where an unaligned one spans 9.6 on
+//! average), so that a read brings no line it does not use and neighbouring slots never
+//! share one; the write cursor and `live` sit on cache lines of their own
+//! (`crossbeam_utils::CachePadded`), away from the read-mostly fields every insert and
+//! every gathered row reads.
 //!
 //! The protocol is model-checked with loom (`tests/loom.rs`, `scripts/test-loom.sh`) and
 //! stress-tested with real threads (`tests/stress.rs`).

@@ -2,6 +2,7 @@
 
 use std::sync::Mutex;
 
+use crossbeam_utils::CachePadded;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -159,6 +160,12 @@ const AHEAD: usize = 4;
 /// only the first line: the hardware prefetcher streams the rest well.
 #[cfg(not(loom))]
 const PREFETCH_ALL_MAX_WORDS: usize = 512;
+/// Slots start on, and are padded to, this many words (64 bytes: a cache line). A slot then
+/// covers whole lines: a read brings no line it does not need (an unaligned 128-float slot,
+/// 552 bytes, spans 9.6 lines on average; padded to 576 bytes, exactly 9), and writers of
+/// neighbouring slots never share a line. 128-float features: sample(256) from 100,000
+/// slots 53.3 -> 50.2 us with cold caches; memory +4 % (images +0.2 %).
+const SLOT_ALIGN_WORDS: usize = 8;
 /// Batches of at least this many frame bytes (obs + next_obs) are gathered on two threads.
 /// Under Miri a small batch takes that path too, so that Miri checks it in reasonable time.
 #[cfg(not(loom))]
@@ -176,21 +183,36 @@ pub struct ReplayRing {
 
     /// Words of metadata after the sequence number: `obs_ptr`, reward and flags, actions.
     meta_words: usize,
-    /// Words a slot: 1 (sequence number) + `meta_words` + the frame.
+    /// Words a slot holds after its sequence number: `meta_words` + the frame.
+    slot_words: usize,
+    /// Words from one slot's start to the next: `1 + slot_words`, padded to a multiple of
+    /// `SLOT_ALIGN_WORDS`.
     stride: usize,
-    /// `capacity * stride` words. Per slot: its sequence number (0 = never written,
+    /// Index in `data` of slot 0's first word: the first `SLOT_ALIGN_WORDS`-aligned address.
+    base: usize,
+    /// `capacity * stride` words (plus up to `SLOT_ALIGN_WORDS` before `base`). Per slot: its sequence number (0 = never written,
     /// `2a + 1` = absolute index `a` being written, `2a + 2` = holds absolute index `a`),
     /// then `meta_words` of metadata, then the frame. The sequence number shares the slot's
     /// first cache line with the metadata: a reader's first miss brings both, and writers of
     /// neighbouring slots do not share a line of sequence numbers.
     data: Box<[AtomicU64]>,
+    /// The only words every writer updates, on cache lines of their own (see `Counters`).
+    counters: CachePadded<Counters>,
+    seed: u64,
+    /// Locked by samplers; padded so that it shares no line with what writers read.
+    rng: CachePadded<Mutex<ChaCha8Rng>>,
+}
+
+/// The ring's shared counters. Kept apart from the read-mostly fields (`capacity`, `stride`,
+/// `data`, ...), which every insert and every row of a gather reads: on a shared line, each
+/// writer's `fetch_add` would invalidate them in every other core's cache (two threads
+/// inserting batches of 8 feature vectors were slower than one, 0.86x, before).
+struct Counters {
     /// Next absolute index to hand out (slots are reserved with one `fetch_add` a batch).
     cursor: AtomicU64,
     /// Transitions (not ghosts) currently stored, updated once a batch. Signed: a writer
     /// may account for the transitions it evicts before their writer accounted for them.
     live: AtomicI64,
-    seed: u64,
-    rng: Mutex<ChaCha8Rng>,
 }
 
 impl std::fmt::Debug for ReplayRing {
@@ -379,11 +401,17 @@ impl ReplayRing {
             .ok_or_else(|| ReplayError::Config("obs_shape is too large".into()))?;
         let frame_words = words_for(frame_bytes);
         let meta_words = 2 + action_dim.div_ceil(2);
-        let stride = 1 + meta_words + frame_words;
+        let slot_words = meta_words + frame_words;
+        let stride = (1 + slot_words).next_multiple_of(SLOT_ALIGN_WORDS);
         let total = capacity
             .checked_mul(stride)
+            .and_then(|t| t.checked_add(SLOT_ALIGN_WORDS))
             .ok_or_else(|| ReplayError::Config("capacity * observation size overflows".into()))?;
         let data = alloc_words(total);
+        // Words to skip so that slot 0 starts on an aligned address (the allocation is only
+        // 8-byte aligned); the address is read, never turned back into a pointer.
+        let align = SLOT_ALIGN_WORDS * 8;
+        let base = (align - data.as_ptr() as usize % align) % align / 8;
         Ok(Self {
             obs_shape: obs_shape.to_vec(),
             dtype,
@@ -393,12 +421,13 @@ impl ReplayRing {
             frame_bytes,
 
             meta_words,
+            slot_words,
             stride,
+            base,
             data,
-            cursor: AtomicU64::new(0),
-            live: AtomicI64::new(0),
+            counters: CachePadded::new(Counters { cursor: AtomicU64::new(0), live: AtomicI64::new(0) }),
             seed,
-            rng: Mutex::new(ChaCha8Rng::seed_from_u64(seed)),
+            rng: CachePadded::new(Mutex::new(ChaCha8Rng::seed_from_u64(seed))),
         })
     }
 
@@ -426,14 +455,14 @@ impl ReplayRing {
     /// writer (it is then skipped by `sample`), so `len()` can exceed the sampleable count
     /// by that much once the ring has wrapped.
     pub fn len(&self) -> usize {
-        self.live.load(Ordering::Relaxed).max(0) as usize
+        self.counters.live.load(Ordering::Relaxed).max(0) as usize
     }
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
     /// Slots ever reserved (transitions plus ghost frames), wrapping not subtracted.
     pub fn slots_written(&self) -> u64 {
-        self.cursor.load(Ordering::Relaxed)
+        self.counters.cursor.load(Ordering::Relaxed)
     }
     /// Bytes held by the ring's slot storage.
     pub fn memory_bytes(&self) -> usize {
@@ -450,13 +479,14 @@ impl ReplayRing {
     /// The sequence number of slot `pos`.
     #[inline]
     pub(crate) fn seq(&self, pos: usize) -> &AtomicU64 {
-        &self.data[pos * self.stride]
+        &self.data[self.base + pos * self.stride]
     }
 
     /// The words of slot `pos` after its sequence number: metadata, then the frame.
     #[inline]
     pub(crate) fn slot(&self, pos: usize) -> &[AtomicU64] {
-        &self.data[pos * self.stride + 1..(pos + 1) * self.stride]
+        let first = self.base + pos * self.stride + 1;
+        &self.data[first..first + self.slot_words]
     }
 
     /// Waits for the writer of absolute index `a - capacity` (only ever waits when a writer
@@ -531,7 +561,7 @@ impl ReplayRing {
             return Err(ReplayError::BatchTooLarge { n, slots: n, capacity: self.capacity });
         }
         if n == 0 {
-            return Ok(Inserted { first_slot: self.cursor.load(Ordering::Relaxed), slots: 0, ghosts: 0 });
+            return Ok(Inserted { first_slot: self.counters.cursor.load(Ordering::Relaxed), slots: 0, ghosts: 0 });
         }
         if lane.prev.len() != n {
             lane.prev = vec![None; n];
@@ -553,7 +583,7 @@ impl ReplayRing {
             lane.link = link;
             return Err(ReplayError::BatchTooLarge { n, slots, capacity: self.capacity });
         }
-        let first = self.cursor.fetch_add(slots as u64, Ordering::Relaxed);
+        let first = self.counters.cursor.fetch_add(slots as u64, Ordering::Relaxed);
         let mut a = first;
         let ad = self.action_dim;
         let mut evicted = 0i64;
@@ -579,7 +609,7 @@ impl ReplayRing {
         }
         lane.link = link;
         // One update of the shared counter a batch (not two a slot): fewer contended writes.
-        self.live.fetch_add(n as i64 - evicted, Ordering::Relaxed);
+        self.counters.live.fetch_add(n as i64 - evicted, Ordering::Relaxed);
         Ok(Inserted { first_slot: first, slots, ghosts })
     }
 
@@ -643,8 +673,8 @@ impl ReplayRing {
     #[cfg(not(loom))]
     #[inline(always)]
     fn prefetch_slot(&self, pos: usize, whole: bool) {
-        let first = pos * self.stride;
-        let words = if whole && self.stride <= PREFETCH_ALL_MAX_WORDS { self.stride } else { 1 };
+        let first = self.base + pos * self.stride;
+        let words = if whole && self.stride <= PREFETCH_ALL_MAX_WORDS { 1 + self.slot_words } else { 1 };
         if let Some(slot) = self.data.get(first..first + words) {
             prefetch_lines(slot);
         }
@@ -749,7 +779,7 @@ impl ReplayRing {
 
     /// Slots to draw from: `min(cursor, capacity)`, or `Empty`.
     fn draw_range(&self) -> Result<u64> {
-        let hi = self.cursor.load(Ordering::Relaxed).min(self.capacity as u64);
+        let hi = self.counters.cursor.load(Ordering::Relaxed).min(self.capacity as u64);
         // `len()` can disagree with a relaxed read of the cursor (found by loom).
         if hi == 0 || self.is_empty() { Err(ReplayError::Empty) } else { Ok(hi) }
     }
@@ -789,10 +819,10 @@ impl ReplayRing {
 
     /// Words of a slot after its sequence number (what `save` writes after it).
     pub(crate) fn slot_words(&self) -> usize {
-        self.stride - 1
+        self.slot_words
     }
     pub(crate) fn counters(&self) -> (&AtomicU64, &AtomicI64) {
-        (&self.cursor, &self.live)
+        (&self.counters.cursor, &self.counters.live)
     }
     pub(crate) fn rng_state(&self) -> ([u8; 32], u64, u128) {
         let rng = self.rng.lock().unwrap_or_else(|e| e.into_inner());
@@ -803,5 +833,26 @@ impl ReplayRing {
         rng.set_stream(stream);
         rng.set_word_pos(word_pos);
         *self.rng.lock().unwrap_or_else(|e| e.into_inner()) = rng;
+    }
+}
+
+#[cfg(all(test, not(loom)))]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn slots_start_on_cache_lines_and_do_not_overlap() {
+        for (shape, dtype) in [(&[128usize][..], ObsDtype::F32), (&[3, 64, 64][..], ObsDtype::U8), (&[5][..], ObsDtype::U8)] {
+            let ring = ReplayRing::new(7, shape, dtype, 3, 0).unwrap();
+            for pos in 0..7 {
+                let seq = ring.seq(pos) as *const AtomicU64 as usize;
+                assert_eq!(seq % (SLOT_ALIGN_WORDS * 8), 0, "slot {pos} of {shape:?}");
+                let slot = ring.slot(pos);
+                assert_eq!(slot.len(), ring.meta_words + words_for(ring.frame_bytes));
+                let end = slot.as_ptr_range().end as usize;
+                assert!(end <= seq + ring.stride * 8, "slot {pos} runs into the next one");
+            }
+            assert!(ring.memory_bytes() >= 7 * ring.stride * 8);
+        }
     }
 }

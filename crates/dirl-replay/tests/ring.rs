@@ -237,13 +237,15 @@ fn as_u8_batch<'a>(b: &Batch<'a, f32>) -> Batch<'a, u8> {
 
 #[test]
 fn image_ring_memory_is_one_copy_per_observation() {
-    // 100,000 transitions of 3x64x64 u8: 1.23 GB of frames plus 40 bytes a slot.
-    let frame = 3 * 64 * 64;
+    // 100,000 transitions of 3x64x64 u8: 1.23 GB of frames plus 40 bytes a slot (sequence
+    // number and metadata), each slot padded to whole 64-byte cache lines, plus at most one
+    // line to align the first slot.
+    let frame = 3 * 64 * 64usize;
     let slots = 100_000usize;
-    let per_slot = (frame + 8 * 4 + 8) as f64; // frame + metadata words + sequence number
-    assert!(per_slot * slots as f64 <= 1.3e9);
+    let per_slot = (frame + 5 * 8).next_multiple_of(64);
+    assert!((per_slot * slots + 64) as f64 <= 1.3e9);
     let ring = ReplayRing::new(1000, &[3, 64, 64], ObsDtype::U8, 3, 0).unwrap();
-    assert_eq!(ring.memory_bytes(), 1000 * (frame + 5 * 8));
+    assert_eq!(ring.memory_bytes(), 1000 * per_slot + 64);
 }
 
 #[test]
