@@ -16,7 +16,7 @@ use numpy::prelude::*;
 use numpy::{Element, IxDyn, PyArray1, PyArrayDyn, PyReadwriteArrayDyn, PyUntypedArray};
 use pyo3::exceptions::{PyOSError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
-use pyo3::intern;
+use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyDict, PyString, PyTuple};
 
 /// Independent writer lanes (`stream=` of `add_batch`): one per concurrently inserting thread.
@@ -236,13 +236,13 @@ impl PyReplayRing {
             }
             let d = PyDict::new(py);
             for (k, a) in keys.iter().zip(&arrays) {
-                d.set_item(k, a)?;
+                d.set_item(k.bind(py), a)?;
             }
             *self.spare.lock().unwrap_or_else(|e| e.into_inner()) = Some(arrays.map(Bound::unbind));
             return Ok(d);
         };
         let get = |i: usize| -> PyResult<Bound<'py, PyAny>> {
-            d.get_item(keys[i])?.ok_or_else(|| PyValueError::new_err(format!("out has no key {:?}", KEYS[i])))
+            d.get_item(keys[i].bind(py))?.ok_or_else(|| PyValueError::new_err(format!("out has no key {:?}", KEYS[i])))
         };
         let (shape, ad) = (self.ring.obs_shape(), self.ring.action_dim());
         let dt = self.ring.dtype().name();
@@ -330,18 +330,11 @@ fn unobserved_and_writeable(a: &Bound<'_, PyUntypedArray>) -> bool {
     fields.weakreflist.is_null() && fields.flags & numpy::npyffi::NPY_ARRAY_WRITEABLE != 0
 }
 
-/// The dict keys of `KEYS` as interned Python strings (made once: a key built from a `&str`
-/// each call costs a string allocation and a hash).
-fn keys(py: Python<'_>) -> [&Bound<'_, PyString>; 7] {
-    [
-        intern!(py, "obs"),
-        intern!(py, "actions"),
-        intern!(py, "rewards"),
-        intern!(py, "next_obs"),
-        intern!(py, "terminated"),
-        intern!(py, "truncated"),
-        intern!(py, "indices"),
-    ]
+/// `KEYS` as interned Python strings, made once (a key built from a `&str` each call costs
+/// a string allocation and a hash).
+fn keys(py: Python<'_>) -> &[Py<PyString>; 7] {
+    static INTERNED: PyOnceLock<[Py<PyString>; 7]> = PyOnceLock::new();
+    INTERNED.get_or_init(py, || KEYS.map(|k| PyString::intern(py, k).unbind()))
 }
 
 /// Mutable slices of the arrays of a batch (in the order of `KEYS`), without numpy's
