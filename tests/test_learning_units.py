@@ -172,6 +172,18 @@ def test_the_exploration_noise_default_depends_on_the_actor_initialisation():
     assert exploration_noise(TrainConfig(algo="dirl", noise=0.0)) == 0.0
 
 
+def test_ou_means_are_configurable_and_checked():
+    from dirl.ddpg import DDPGConfig
+    from dirl.train import TrainConfig, ou_means, parse_args
+
+    assert ou_means(TrainConfig()) == DDPGConfig().ou_mu  # the literature's by default
+    assert ou_means(parse_args(["--ou-mu", "0,0,0"])) == (0.0, 0.0, 0.0)
+    assert ou_means(TrainConfig(ou_mu=[0.1, 0.2, 0.3])) == (0.1, 0.2, 0.3)  # a list from a config file
+    for bad in ("0,0", "0,x,0", "0,nan,0", "0,0,0,0"):
+        with pytest.raises(SystemExit, match="--ou-mu"):
+            parse_args(["--ou-mu", bad])
+
+
 def test_the_il_anchor_pulls_the_actor_back_to_the_il_actor():
     """With a flat critic (dQ/da = 0) only the pull acts: an actor moved away from its IL
     actor comes back to it; without the anchor it stays where it is."""

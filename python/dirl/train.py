@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import signal
 import sys
@@ -59,6 +60,9 @@ class TrainConfig:
                                                   "negative: 0.3 for dirl (it starts from a policy that drives), the literature's 1.0 "
                                                   "for actors from random initialisation (at 0.3 their brake, 0.5 at initialisation, "
                                                   "holds the car still)"})
+    ou_mu: str = field(default="0,0.5,-0.1", metadata={"help": "means of the OU exploration noise of steer, throttle and brake "
+                                                        "(comma-separated; the literature's, a push towards full throttle, by "
+                                                        "default; 0,0,0 explores easing off and braking as much as accelerating)"})
     actor_lr: float = field(default=1e-4, metadata={"help": "actor learning rate"})
     reward_scale: float = field(default=1.0, metadata={"help": "the learner's rewards are the env's times this (logs keep the env's)"})
     tau: float = field(default=0.005, metadata={"help": "soft target update rate (DDPGConfig keeps the literature's 0.001)"})
@@ -150,6 +154,20 @@ def validate(cfg: TrainConfig) -> None:
         raise SystemExit(f"--pixel-encoder must be one of {', '.join(PIXEL_ENCODERS)}, got {cfg.pixel_encoder!r}")
     if cfg.steps < 1 and cfg.episodes < 1:
         raise SystemExit("--steps or --episodes must be at least 1")
+    ou_means(cfg)
+
+
+def ou_means(cfg: TrainConfig) -> tuple[float, float, float]:
+    """`--ou-mu` as three finite floats (a config file may also give a list)."""
+    raw = cfg.ou_mu
+    parts = raw if isinstance(raw, (list, tuple)) else str(raw).split(",")
+    try:
+        mu = tuple(float(x) for x in parts)
+    except (TypeError, ValueError):
+        mu = ()
+    if len(mu) != 3 or not all(math.isfinite(x) for x in mu):
+        raise SystemExit(f"--ou-mu must be three finite numbers (steer, throttle, brake), got {raw!r}")
+    return mu
 
 
 class Bar:
@@ -256,7 +274,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
                       threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps),
                       noise_start=noise, noise_end=0.1 * noise, actor_lr=cfg.actor_lr, pixel_encoder=cfg.pixel_encoder,
                       eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale, il_anchor=cfg.il_anchor,
-                      tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise)
+                      tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise, ou_mu=ou_means(cfg))
     if cfg.quick:
         # Episodes of 100 steps, so that some finish (and the learning curve has points) in 600.
         dcfg = dataclasses.replace(dcfg, warmup_steps=100, buffer_size=5000, max_episode_steps=100)
