@@ -190,9 +190,10 @@ pub struct ReplayRing {
     stride: usize,
     /// Index in `data` of slot 0's first word: the first `SLOT_ALIGN_WORDS`-aligned address.
     base: usize,
-    /// `capacity * stride` words (plus up to `SLOT_ALIGN_WORDS` before `base`). Per slot: its sequence number (0 = never written,
-    /// `2a + 1` = absolute index `a` being written, `2a + 2` = holds absolute index `a`),
-    /// then `meta_words` of metadata, then the frame. The sequence number shares the slot's
+    /// `capacity * stride` words from `base` on (the up to `SLOT_ALIGN_WORDS` words before it
+    /// are unused). Per slot: its sequence number (0 = never written, `2a + 1` = absolute
+    /// index `a` being written, `2a + 2` = holds absolute index `a`), then `meta_words` of
+    /// metadata, then the frame, then padding. The sequence number shares the slot's
     /// first cache line with the metadata: a reader's first miss brings both, and writers of
     /// neighbouring slots do not share a line of sequence numbers.
     data: Box<[AtomicU64]>,
@@ -409,9 +410,9 @@ impl ReplayRing {
             .ok_or_else(|| ReplayError::Config("capacity * observation size overflows".into()))?;
         let data = alloc_words(total);
         // Words to skip so that slot 0 starts on an aligned address (the allocation is only
-        // 8-byte aligned); the address is read, never turned back into a pointer.
+        // 8-byte aligned).
         let align = SLOT_ALIGN_WORDS * 8;
-        let base = (align - data.as_ptr() as usize % align) % align / 8;
+        let base = (align - data.as_ptr().addr() % align) % align / 8;
         Ok(Self {
             obs_shape: obs_shape.to_vec(),
             dtype,
@@ -845,11 +846,11 @@ mod tests {
         for (shape, dtype) in [(&[128usize][..], ObsDtype::F32), (&[3, 64, 64][..], ObsDtype::U8), (&[5][..], ObsDtype::U8)] {
             let ring = ReplayRing::new(7, shape, dtype, 3, 0).unwrap();
             for pos in 0..7 {
-                let seq = ring.seq(pos) as *const AtomicU64 as usize;
+                let seq = std::ptr::from_ref(ring.seq(pos)).addr();
                 assert_eq!(seq % (SLOT_ALIGN_WORDS * 8), 0, "slot {pos} of {shape:?}");
                 let slot = ring.slot(pos);
                 assert_eq!(slot.len(), ring.meta_words + words_for(ring.frame_bytes));
-                let end = slot.as_ptr_range().end as usize;
+                let end = slot.as_ptr_range().end.addr();
                 assert!(end <= seq + ring.stride * 8, "slot {pos} runs into the next one");
             }
             assert!(ring.memory_bytes() >= 7 * ring.stride * 8);
