@@ -95,10 +95,10 @@ def sb3_buffer(capacity, shape, dtype):
 def interleaved(fns, calls, repeats):
     """Median seconds per call of each of `fns`, timed in turns (round-robin over the repeats)
     so that the machine's drifts hit every contender alike. The order of the turns is
-    shuffled every repeat (fixed seed): whoever follows a plain copy in the list runs slower
-    (on the AMD EPYC machine `dirl`, first in the list and so right after the 2-thread copy,
-    sampled features at 52 us a call against 45 us for an identical second entry), and a
-    fixed order, or a rotation of it, charges that to the same contender every time."""
+    shuffled every repeat (fixed seed): how fast a contender runs depends on who ran just
+    before it (an identical second `dirl` entry, right after the first, sampled features at
+    45 us a call against 52 us for the first, which always followed the 2-thread copy), and a
+    fixed order, or a rotation of it, gives every contender the same predecessor each time."""
     for f in fns.values():
         f()
     ts = {k: [] for k in fns}
