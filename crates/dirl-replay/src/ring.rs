@@ -477,6 +477,15 @@ impl ReplayRing {
         if pos >= back { pos - back } else { pos + self.capacity - back }
     }
 
+    /// The slot of absolute index `p` (a transition's `obs_ptr`), found from slot `pos`, which
+    /// holds index `a`: `p % capacity` without a division. None unless `0 < a - p <
+    /// capacity` (only then can both still be in the ring).
+    #[inline]
+    fn obs_slot(&self, pos: usize, a: u64, p: u64) -> Option<usize> {
+        let back = a.wrapping_sub(p);
+        (back > 0 && back < self.capacity as u64).then(|| self.slot_behind(pos, back as usize))
+    }
+
     /// The sequence number of slot `pos`.
     #[inline]
     pub(crate) fn seq(&self, pos: usize) -> &AtomicU64 {
@@ -619,7 +628,6 @@ impl ReplayRing {
     /// goes straight into `out` and is validated afterwards by re-reading the two sequence
     /// numbers (a failed row is simply overwritten by a later draw).
     fn try_read<T: ObsElement>(&self, pos: usize, row: usize, out: &mut SampleOut<'_, T>) -> bool {
-        let c = self.capacity as u64;
         let seq = self.seq(pos);
         let s1 = seq.load(Ordering::Acquire);
         if s1 == 0 || s1 & 1 == 1 {
@@ -629,11 +637,10 @@ impl ReplayRing {
         let s = self.slot(pos);
         let p = s[0].load(Ordering::Relaxed);
         let meta1 = s[1].load(Ordering::Relaxed);
-        if meta1 & IS_TRANSITION == 0 || p >= a || a - p >= c {
+        if meta1 & IS_TRANSITION == 0 {
             return false;
         }
-        // `p % c` without a division: slot `pos` holds index `a` and `0 < a - p < c`.
-        let ppos = self.slot_behind(pos, (a - p) as usize);
+        let Some(ppos) = self.obs_slot(pos, a, p) else { return false };
         let pseq = self.seq(ppos);
         let sp = pseq.load(Ordering::Acquire);
         if sp != 2 * p + 2 {
@@ -688,11 +695,9 @@ impl ReplayRing {
     #[inline(always)]
     fn prefetch_frames(&self, pos: usize) {
         self.prefetch_slot(pos, true);
-        // The `obs` slot's position as in `try_read`, without a division.
         let a = (self.seq(pos).load(Ordering::Relaxed) / 2).wrapping_sub(1);
-        let back = a.wrapping_sub(self.slot(pos)[0].load(Ordering::Relaxed));
-        if back > 0 && back < self.capacity as u64 {
-            self.prefetch_slot(self.slot_behind(pos, back as usize), true);
+        if let Some(ppos) = self.obs_slot(pos, a, self.slot(pos)[0].load(Ordering::Relaxed)) {
+            self.prefetch_slot(ppos, true);
         }
     }
 
