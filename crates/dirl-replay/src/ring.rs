@@ -236,7 +236,7 @@ impl std::fmt::Debug for ReplayRing {
 fn alloc_words(n: usize) -> Box<[AtomicU64]> {
     let mut words: Vec<AtomicU64> = Vec::with_capacity(n);
     #[cfg(all(target_os = "linux", not(loom), not(miri)))]
-    advise_huge_pages(words.as_ptr() as usize, n * 8);
+    advise_huge_pages(words.as_ptr().addr(), n * 8);
     words.extend((0..n).map(|_| AtomicU64::new(0)));
     words.into_boxed_slice()
 }
@@ -324,7 +324,7 @@ fn prefetch_lines(words: &[AtomicU64]) {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
         let Some(first) = words.first() else { return };
         let base = first.as_ptr().cast::<i8>().cast_const();
-        let skew = base as usize % 64;
+        let skew = base.addr() % 64;
         let lines = (skew + words.len() * 8).div_ceil(64);
         for k in 0..lines {
             // SAFETY: SSE is part of the x86-64 baseline (always enabled), and a prefetch
