@@ -478,12 +478,13 @@ impl ReplayRing {
     }
 
     /// The slot of absolute index `p` (a transition's `obs_ptr`), found from slot `pos`, which
-    /// holds index `a`: `p % capacity` without a division. None unless `0 < a - p <
-    /// capacity` (only then can both still be in the ring).
+    /// holds index `a`: `p % capacity` without a division. None unless `p < a` and `a - p <
+    /// capacity` (only then can both still be in the ring). `p` may be garbage (a ghost's
+    /// marker, a torn read), so `p < a` is checked on its own: `a - p` wrapped around would
+    /// make a small distance of a `p` near `u64::MAX`.
     #[inline]
     fn obs_slot(&self, pos: usize, a: u64, p: u64) -> Option<usize> {
-        let back = a.wrapping_sub(p);
-        (back > 0 && back < self.capacity as u64).then(|| self.slot_behind(pos, back as usize))
+        (p < a && a - p < self.capacity as u64).then(|| self.slot_behind(pos, (a - p) as usize))
     }
 
     /// The sequence number of slot `pos`.
@@ -860,5 +861,22 @@ mod tests {
             }
             assert!(ring.memory_bytes() >= 7 * ring.stride * 8);
         }
+    }
+
+    #[test]
+    fn obs_slot_accepts_only_indices_behind_within_a_lap() {
+        let ring = ReplayRing::new(9, &[4], ObsDtype::U8, 3, 0).unwrap();
+        // Slot 2 holds absolute index 20 (20 % 9 == 2).
+        assert_eq!(ring.obs_slot(2, 20, 19), Some(1));
+        assert_eq!(ring.obs_slot(2, 20, 12), Some(3)); // 12 % 9, a lap minus one behind
+        assert_eq!(ring.obs_slot(2, 20, 11), None); // a whole lap behind: overwritten
+        assert_eq!(ring.obs_slot(2, 20, 20), None);
+        assert_eq!(ring.obs_slot(2, 20, 21), None);
+        // Garbage near u64::MAX (a ghost's NO_OBS marker) in a slot of the first lap: `a - p`
+        // wrapped around would be a distance of a few slots.
+        assert_eq!(ring.obs_slot(2, 2, 1), Some(1));
+        assert_eq!(ring.obs_slot(2, 2, NO_OBS), None);
+        assert_eq!(ring.obs_slot(2, 2, u64::MAX - 3), None);
+        assert_eq!(ring.obs_slot(2, 20, NO_OBS), None);
     }
 }
