@@ -184,6 +184,15 @@ def test_ou_means_are_configurable_and_checked():
             parse_args(["--ou-mu", bad])
 
 
+def test_action_repeat_is_checked():
+    from dirl.train import parse_args
+
+    assert parse_args(["--action-repeat", "4"]).action_repeat == 4
+    for bad in ("0", "101"):
+        with pytest.raises(SystemExit, match="--action-repeat"):
+            parse_args(["--action-repeat", bad])
+
+
 def test_the_il_anchor_pulls_the_actor_back_to_the_il_actor():
     """With a flat critic (dQ/da = 0) only the pull acts: an actor moved away from its IL
     actor comes back to it; without the anchor it stays where it is."""

@@ -46,6 +46,42 @@ def test_one_update_of_each_algorithm_changes_its_weights(algo):
             assert any(not torch.equal(after[k], b[k]) for k in after if k.startswith(part)), f"{algo}: {part} unchanged"
 
 
+@pytest.mark.parametrize("algo", ["dirl", "ddpg-features", "amddpg"])
+def test_an_asymmetric_critic_sees_the_sensors_and_the_actor_does_not(algo):
+    from dirl.ddpg import CRITIC_SENSORS
+
+    torch.manual_seed(0)
+    il = ILNet()
+    cfg = DDPGConfig(algo=algo, batch_size=8, amddpg_k=2, critic_sensors=True, il_anchor=1.0)
+    learner = Learner(cfg, il, torch.device("cpu"))
+    fdim = cfg.net.feature_dim
+    assert learner.obs_shape == (fdim + len(CRITIC_SENSORS),)
+    images = torch.randint(0, 255, (4, 3, 64, 64), dtype=torch.uint8).numpy()
+    sensors = np.random.default_rng(0).standard_normal((4, len(dirl.SENSOR_NAMES))).astype(np.float32) * 50
+    stored = learner.encode(images, sensors)
+    i_speed = dirl.SENSOR_NAMES.index("speedX")
+    np.testing.assert_allclose(stored[:, fdim + list(CRITIC_SENSORS).index("speedX")], sensors[:, i_speed] * 0.01, rtol=1e-6)
+    np.testing.assert_array_equal(stored[:, :fdim], learner.encode(images)[:, :fdim])
+    # The actor reads the features only; the critic's value depends on the sensors.
+    other = stored.copy()
+    other[:, fdim:] = 0.0
+    np.testing.assert_array_equal(learner.act(stored), learner.act(other))
+    agent = learner.agents[0]
+    a = torch.zeros(4, 3)
+    assert not torch.allclose(agent.critic(torch.from_numpy(stored), a), agent.critic(torch.from_numpy(other), a))
+    ring = dirl.ReplayRing(64, learner.obs_shape, np.float32, seed=0)
+    for _ in range(4):
+        ring.add_batch(stored, np.random.default_rng(1).random((4, 3), dtype=np.float32), np.ones(4, np.float32),
+                       np.zeros(4, bool), np.zeros(4, bool), stored)
+    before = copy.deepcopy(agent.state_dict())
+    learner.update(ring, updates_done=10**6)
+    after = agent.state_dict()
+    for part in ("actor.", "critic."):
+        assert any(not torch.equal(after[k], before[k]) for k in after if k.startswith(part)), part
+    with pytest.raises(ValueError, match="critic_sensors"):
+        Learner(DDPGConfig(algo="ddpg", critic_sensors=True), None, torch.device("cpu"))
+
+
 def test_dirl_actor_starts_from_the_il_action_net():
     il = ILNet()
     learner = Learner(DDPGConfig(algo="dirl"), il, torch.device("cpu"))
@@ -58,6 +94,40 @@ def test_dirl_actor_starts_from_the_il_action_net():
 
 def run_cli(args, timeout=600, **kw):
     return subprocess.run([sys.executable, "-m", *args], env=ENV, capture_output=True, text=True, timeout=timeout, **kw)
+
+
+def test_the_collector_holds_actions_for_the_configured_repeat():
+    from dirl.ddpg import Collector
+
+    cfg = DDPGConfig(algo="dirl", num_envs=2, action_repeat=4, max_episode_steps=30, track="dirl-speedway")
+    learner = Learner(cfg, ILNet(), torch.device("cpu"))
+    ring = dirl.ReplayRing(256, learner.obs_shape, np.float32, seed=0)
+    col = Collector(cfg, learner, ring, np.random.default_rng(0))
+    assert col.env.action_repeat == 4 and col.noise.dt == pytest.approx(0.08)
+    for _ in range(30):
+        col.step()
+    # 30 actions of 4 control steps each: the cars' episodes were cut after 30 actions, not 30 steps.
+    assert col.steps == 60 and len(ring) == 60 and all(e["length"] <= 30 for e in col.episodes)
+    assert col.env.max_steps == 120
+
+
+def test_a_test_drive_with_action_repeat_counts_actions_and_times_the_drive_in_20_ms_steps():
+    from dirl.il import evaluate_policy
+
+    names = list(dirl.SENSOR_NAMES)
+    i_angle, i_pos = names.index("angle"), names.index("trackPos")
+
+    def hold_axis(obs):
+        s = obs["sensors"][0]
+        return np.array([[np.clip(2 * s[i_angle] - 0.3 * s[i_pos], -1, 1), 1.0, 0.0]], np.float32)
+
+    one = evaluate_policy(hold_axis, "dirl-speedway", max_steps=200, horizon=200)
+    four = evaluate_policy(hold_axis, "dirl-speedway", max_steps=50, horizon=50, action_repeat=4)
+    assert one["steps"] == 200 and four["steps"] == 50 and len(four["trajectory"]) == 50
+    # The same 4 s of full throttle: the same distance, speed and return, whoever counts the steps.
+    assert four["distance_m"] == pytest.approx(one["distance_m"], rel=0.02) and one["distance_m"] > 40
+    assert four["avg_speed_kmh"] == pytest.approx(one["avg_speed_kmh"], rel=0.02)
+    assert four["return_50"] == pytest.approx(one["return_200"], rel=0.03)
 
 
 def test_train_quick_writes_a_complete_run_folder(tmp_path):

@@ -74,6 +74,28 @@ def test_truncation_at_max_steps():
     assert trunc.all() and not term.any()
 
 
+def test_action_repeat_holds_each_action_for_k_control_steps_and_sums_the_rewards():
+    kw = {"num_envs": 2, "seed": 3, "image_size": (32, 32), "random_start": True, "perturb": 0.3}
+    single = dirl.VecEnv("dirl-technical", **kw)
+    repeated = dirl.VecEnv("dirl-technical", action_repeat=3, **kw)
+    assert repeated.action_repeat == 3 and single.action_repeat == 1
+    single.reset(seed=3)
+    obs_r, _ = repeated.reset(seed=3)
+    for _ in range(40):
+        a = repeated.expert_actions()
+        total = np.zeros(2, np.float64)
+        for _ in range(3):
+            obs_s, r, term, trunc, info_s = single.step(a)
+            total += r
+            assert not (term | trunc).any()
+        obs_r, r_r, term_r, trunc_r, info_r = repeated.step(a)
+        np.testing.assert_array_equal(obs_r["sensors"], obs_s["sensors"])
+        np.testing.assert_array_equal(obs_r["image"], obs_s["image"])  # one frame, after the last of the three
+        np.testing.assert_allclose(r_r, total, rtol=1e-5)
+        np.testing.assert_array_equal(info_r["steps"], info_s["steps"])
+    assert (info_r["steps"] == 120).all() and (obs_r["sensors"][:, single.sensor_names.index("speedX")] > 30).all()
+
+
 def test_same_seed_same_trajectory_and_thread_count_does_not_matter():
     def run(threads, seed):
         env = dirl.VecEnv("dirl-technical", num_envs=8, seed=seed, threads=threads, random_start=True, perturb=0.5)
@@ -160,6 +182,8 @@ def test_bad_actions_raise_and_env_stays_usable(actions, exc, match):
         ({"reward": "eq8"}, "unknown reward"),
         ({"max_steps": 0}, "max_steps"),
         ({"substeps": 0}, "substeps"),
+        ({"action_repeat": 0}, "action_repeat"),
+        ({"action_repeat": 101}, "action_repeat"),
         ({"threads": 0}, "threads"),
         ({"perturb": 2.0}, "perturb"),
         ({"stall_time": -1.0}, "stall_time"),

@@ -62,6 +62,16 @@ class VecEnv:
         perturb: float = 0.0,
         start_speed: float = 0.0,
         range_finder_angles: list[float] | None = None,
+        image: bool = True,
+        image_size: tuple[int, int] = (64, 64),
+        hfov: float = 65.0,
+        render_backend: str | None = None,
+        appearance_seed: int | None = None,
+        speed_bar: bool = True,
+        expert_speed: float = 1.0,
+        stall_time: float = 2.0,
+        stall_speed: float = 5.0,
+        action_repeat: int = 1,
     ) -> None: ...
     @property
     def num_envs(self) -> int: ...
@@ -73,6 +83,9 @@ class VecEnv:
     def track(self) -> Track: ...
     @property
     def max_steps(self) -> int: ...
+    @property
+    def action_repeat(self) -> int:
+        """Control steps (20 ms) each `step` holds its action for; rewards are summed."""
     def reset(self, seed: int | None = None) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]: ...
     def step(
         self, actions: npt.ArrayLike

@@ -27,7 +27,7 @@ Targets: y = r + gamma (1 - terminated) Q'(s', mu'(s')): terminations do not boo
 truncations (time limits) do, from their true final observation (the ring keeps it).
 
 Exploration: an Ornstein-Uhlenbeck process per car and action dimension,
-dx = theta (mu - x) dt + sigma sqrt(dt) N(0, 1) with dt = 0.02 s (steer theta 0.6 mu 0 sigma
+dx = theta (mu - x) dt + sigma sqrt(dt) N(0, 1) with dt = 0.02 s x action_repeat (steer theta 0.6 mu 0 sigma
 0.3; throttle 1.0, 0.5, 0.1; brake 1.0, -0.1, 0.05), added to the actor's action scaled by a
 factor that falls linearly from `noise_start` to `noise_end` over `noise_decay_steps` steps.
 """
@@ -104,10 +104,18 @@ class DDPGConfig:
     ou_mu: tuple[float, float, float] = (0.0, 0.5, -0.1)
     ou_sigma: tuple[float, float, float] = (0.3, 0.1, 0.05)
     ou_dt: float = 0.02
+    """Seconds of one control step; the noise advances `action_repeat` of them per action."""
+    action_repeat: int = 1
+    """Each action is held for this many 20 ms control steps (the env sums their rewards);
+    every step count here (total, warm-up, episode length, test drives) counts actions."""
     amddpg_k: int = 3
     pixel_encoder: str = "shared"
     """ddpg only: "shared" (one encoder, trained by the critic) or "separate" (one each)."""
     critic_hidden: int = 256
+    critic_sensors: bool = False
+    """Asymmetric actor-critic (Pinto et al. 2018), for the algorithms on the frozen encoder:
+    the critic also sees the true state (`CRITIC_SENSORS`), the actor still only the image
+    features. The critic is used in training only, so the policy stays vision-only."""
     max_episode_steps: int = 1500
     """Episodes of the training cars are truncated after this many steps."""
     eval_every_steps: int = 10_000
@@ -153,6 +161,25 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     with torch.no_grad():
         for t, s in zip(target.parameters(), source.parameters(), strict=True):
             t.mul_(1.0 - tau).add_(s, alpha=tau)
+
+
+#: What an asymmetric critic sees besides the features (`DDPGConfig.critic_sensors`): SCR
+#: sensors and the factor that brings each to about [-1, 1] (range finders and d1 to [0, 2]).
+CRITIC_SENSORS: dict[str, float] = {
+    "angle": 1.0, "trackPos": 1.0, "speedX": 0.01, "speedY": 0.01, "d1": 0.01, "rpm": 1e-4, "gear": 1 / 6,
+    **{f"track_{i}": 0.01 for i in range(19)},
+}
+
+
+class FirstColumns(nn.Module):
+    """x[:, :n]: the image features of a stored observation that also holds sensors."""
+
+    def __init__(self, n: int):
+        super().__init__()
+        self.n = n
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x[:, : self.n]
 
 
 class ActorCritic(nn.Module):
@@ -273,9 +300,19 @@ class Learner:
             self.encoder = copy.deepcopy(il_net.perception).to(device).eval()
             self.encoder.requires_grad_(False)
         fdim = cfg.net.feature_dim
+        self.sensor_columns = None
+        self.sensor_scale = None
+        if cfg.critic_sensors:
+            if cfg.algo not in ("dirl", "ddpg-features", "amddpg") or cfg.encoder_lr > 0:
+                raise ValueError("critic_sensors needs a frozen encoder: algo dirl (encoder_lr 0), ddpg-features or amddpg")
+            self.sensor_columns = np.array([dirl.SENSOR_NAMES.index(k) for k in CRITIC_SENSORS])
+            self.sensor_scale = np.array(list(CRITIC_SENSORS.values()), np.float32)
+        # What the critic reads (the stored observation) and what the actor reads of it.
+        cdim = fdim + (len(CRITIC_SENSORS) if cfg.critic_sensors else 0)
+        features_of = (lambda: FirstColumns(fdim)) if cfg.critic_sensors else (lambda: None)
         if cfg.algo == "dirl":
             actor = copy.deepcopy(il_net.action)
-            actor_encoder = None
+            actor_encoder = features_of()
             if cfg.encoder_lr > 0:
                 # Fine-tune a copy of the encoder with the actor (the frozen one still feeds the
                 # critic and the ring).
@@ -283,8 +320,10 @@ class Learner:
             anchor = None
             if cfg.il_anchor > 0:  # the IL policy on what the ring stores (features, or images)
                 anchor = copy.deepcopy(il_net.action if cfg.encoder_lr == 0 else nn.Sequential(il_net.perception, il_net.action))
-            self.agents = [ActorCritic(cfg, fdim, actor=actor, actor_encoder=actor_encoder, anchor=anchor)]
-            if actor_encoder is not None:
+                if cfg.critic_sensors:
+                    anchor = nn.Sequential(FirstColumns(fdim), anchor)
+            self.agents = [ActorCritic(cfg, cdim, actor=actor, actor_encoder=actor_encoder, anchor=anchor)]
+            if cfg.encoder_lr > 0:
                 a = self.agents[0]
                 a.actor_opt = torch.optim.Adam([
                     {"params": a.actor.parameters(), "lr": cfg.actor_lr},
@@ -295,9 +334,9 @@ class Learner:
                 self.agents[0].critic_encoder_target = copy.deepcopy(il_net.perception).requires_grad_(False)
                 self.agents[0].critic_opt = torch.optim.Adam(a.critic_parameters(), lr=cfg.critic_lr)
         elif cfg.algo == "ddpg-features":
-            self.agents = [ActorCritic(cfg, fdim)]
+            self.agents = [ActorCritic(cfg, cdim, actor_encoder=features_of())]
         elif cfg.algo == "amddpg":
-            self.agents = [ActorCritic(cfg, fdim) for _ in range(cfg.amddpg_k)]
+            self.agents = [ActorCritic(cfg, cdim, actor_encoder=features_of()) for _ in range(cfg.amddpg_k)]
         elif cfg.pixel_encoder == "shared":  # ddpg from pixels
             self.agents = [ActorCritic(cfg, fdim, critic_encoder=PerceptionNet(cfg.net), shared_encoder=True)]
         else:
@@ -308,15 +347,25 @@ class Learner:
 
     @property
     def obs_shape(self) -> tuple[int, ...]:
-        return (3, *self.cfg.image_size) if self.stores_images else (self.cfg.net.feature_dim,)
+        if self.stores_images:
+            return (3, *self.cfg.image_size)
+        return (self.cfg.net.feature_dim + (len(self.sensor_scale) if self.sensor_scale is not None else 0),)
 
     @torch.no_grad()
-    def encode(self, images: np.ndarray) -> np.ndarray:
-        """What the ring stores for `images`: the images, or the frozen encoder's features."""
+    def encode(self, images: np.ndarray, sensors: np.ndarray | None = None) -> np.ndarray:
+        """What the ring stores for `images`: the images, or the frozen encoder's features,
+        followed with `critic_sensors` by the scaled `CRITIC_SENSORS` columns of `sensors`
+        (zeros without them: the actor never reads those columns)."""
         if self.stores_images:
             return images
         x = torch.from_numpy(images).to(self.device)
-        return self.encoder(x).cpu().numpy().astype(np.float32)
+        feats = self.encoder(x).cpu().numpy().astype(np.float32)
+        if self.sensor_columns is None:
+            return feats
+        extra = np.zeros((len(feats), len(self.sensor_columns)), np.float32)
+        if sensors is not None:
+            extra[:] = np.nan_to_num(sensors[:, self.sensor_columns] * self.sensor_scale)
+        return np.concatenate([feats, extra], axis=1)
 
     @torch.no_grad()
     def act(self, stored: np.ndarray, agent_of_env: np.ndarray | None = None) -> np.ndarray:
@@ -331,7 +380,7 @@ class Learner:
 
     def policy(self) -> Callable[[dict], np.ndarray]:
         """The aggregated deterministic policy on raw observations, for evaluation."""
-        return lambda obs: self.act(self.encode(obs["image"])).astype(np.float32)
+        return lambda obs: self.act(self.encode(obs["image"])).astype(np.float32)  # the actor reads no sensors
 
     def update(self, ring, updates_done: int) -> dict[str, float]:
         out = {}
@@ -378,11 +427,11 @@ class Collector:
         self.learner = learner
         self.ring = ring
         self.env = dirl.VecEnv(cfg.track, num_envs=cfg.num_envs, seed=cfg.seed, reward=cfg.reward,
-                               max_steps=cfg.max_episode_steps, random_start=cfg.random_start,
-                               image=True, image_size=cfg.image_size)
+                               max_steps=cfg.max_episode_steps * cfg.action_repeat, random_start=cfg.random_start,
+                               image=True, image_size=cfg.image_size, action_repeat=cfg.action_repeat)
         obs, _ = self.env.reset(seed=cfg.seed)
-        self.stored = learner.encode(obs["image"])
-        self.noise = OUNoise(cfg.num_envs, cfg.ou_theta, cfg.ou_mu, cfg.ou_sigma, cfg.ou_dt, rng)
+        self.stored = learner.encode(obs["image"], obs["sensors"])
+        self.noise = OUNoise(cfg.num_envs, cfg.ou_theta, cfg.ou_mu, cfg.ou_sigma, cfg.ou_dt * cfg.action_repeat, rng)
         self.agent_of_env = np.arange(cfg.num_envs) % len(learner.agents)
         self.ended = np.zeros(cfg.num_envs, bool)
         self.steps = 0
@@ -408,7 +457,7 @@ class Collector:
         a = np.clip(a, dirl.envs.ACTION_LOW, dirl.envs.ACTION_HIGH).astype(np.float32)
         obs, r, term, trunc, info = self.env.step(a)
         with self.actor_lock:
-            nxt = self.learner.encode(obs["image"])
+            nxt = self.learner.encode(obs["image"], obs["sensors"])
         keep = ~self.ended  # the step after an episode end is the reset step: not a transition
         if keep.any():
             self.ring.add_batch(self.stored[keep], a[keep], r[keep], term[keep], trunc[keep], nxt[keep])

@@ -184,14 +184,16 @@ def curve_stats(traj: np.ndarray) -> dict:
 
 def evaluate_policy(act: Callable[[dict], np.ndarray], track: str | dirl.Track, reward: str = "eq7",
                     max_steps: int = 6000, seed: int = 0, image_size=(64, 64), laps: int = 1,
-                    horizon: int = LONG_HORIZON, progress: Progress = _quiet) -> dict:
+                    horizon: int = LONG_HORIZON, progress: Progress = _quiet, action_repeat: int = 1) -> dict:
     """Drives one car from the start line with `act(obs) -> (1, 3) actions` until it fails,
     reaches `max_steps`, or has completed `laps` laps and driven `horizon` steps. Returns
     distance before failure (m), laps, lap time (s), average speed (km/h), the return over the
     first 300 and the first `horizon` steps, mean |trackPos|, speeds in curves and on straights,
-    the failure reason and the trajectory (x, y, speed km/h, trackPos, d1) every step."""
-    env = dirl.VecEnv(track, num_envs=1, seed=seed, reward=reward, max_steps=max_steps + 1,
-                      image=True, image_size=image_size)
+    the failure reason and the trajectory (x, y, speed km/h, trackPos, d1) every step.
+    A step is one action, held for `action_repeat` control steps of 20 ms (its reward is their
+    sum), so every step count here counts actions."""
+    env = dirl.VecEnv(track, num_envs=1, seed=seed, reward=reward, max_steps=(max_steps + 1) * action_repeat,
+                      image=True, image_size=image_size, action_repeat=action_repeat)
     obs, _ = env.reset(seed=seed)
     names = env.sensor_names
     i_pos, i_v, i_d1 = names.index("trackPos"), names.index("speedX"), names.index("d1")
@@ -229,7 +231,7 @@ def evaluate_policy(act: Callable[[dict], np.ndarray], track: str | dirl.Track, 
         "distance_m": dist,
         "laps": int(info["lap"][0]) if info is not None else 0,
         "lap_time_s": lap_time,
-        "avg_speed_kmh": dist / (steps * 0.02) * 3.6 if steps else 0.0,
+        "avg_speed_kmh": dist / (int(info["steps"][0]) * 0.02) * 3.6 if steps else 0.0,
         "return_300": ret300,
         f"return_{horizon}": ret_long,
         "return": total_return,

@@ -52,7 +52,7 @@ class TrainConfig:
     resume: str = field(default="", metadata={"help": "a run folder to continue from its last checkpoint"})
     il_checkpoint: str = field(default="", metadata={"help": "reuse a trained IL stage (il.pt)"})
     eval_tracks: str = field(default="", metadata={"help": "comma-separated tracks to test on besides the training track"})
-    eval_steps: int = field(default=6000, metadata={"help": "longest test episode (steps of 20 ms)"})
+    eval_steps: int = field(default=6000, metadata={"help": "longest test episode (steps)"})
     eval_every: int = field(default=10_000, metadata={"help": "a greedy test drive every this many RL env steps, and one before learning (0: none)"})
     critic_warmup: int = field(default=4000, metadata={"help": "critic-only updates before the actor learns (0: none)"})
     encoder_lr: float = field(default=0.0, metadata={"help": "fine-tune the IL encoder at this rate (0: frozen)"})
@@ -63,9 +63,15 @@ class TrainConfig:
     ou_mu: str = field(default="0,0.5,-0.1", metadata={"help": "means of the OU exploration noise of steer, throttle and brake "
                                                         "(comma-separated; the literature's, a push towards full throttle, by "
                                                         "default; 0,0,0 explores easing off and braking as much as accelerating)"})
+    action_repeat: int = field(default=1, metadata={"help": "RL and every test drive: hold each action for this many 20 ms control "
+                                                     "steps (frame skip; the rewards are summed); all step counts then count "
+                                                     "actions. The IL stage's demonstrations stay at 20 ms"})
     actor_lr: float = field(default=1e-4, metadata={"help": "actor learning rate"})
     reward_scale: float = field(default=1.0, metadata={"help": "the learner's rewards are the env's times this (logs keep the env's)"})
     tau: float = field(default=0.005, metadata={"help": "soft target update rate (DDPGConfig keeps the literature's 0.001)"})
+    critic_sensors: bool = field(default=False, metadata={"help": "dirl, ddpg-features, amddpg: asymmetric actor-critic, the critic "
+                                                          "also sees the true state (speed, angle, trackPos, d1, range finders); "
+                                                          "the actor, and so the policy, still sees only the image"})
     twin_q: bool = field(default=False, metadata={"help": "TD3's clipped double Q (two critics, the smaller target)"})
     target_noise: float = field(default=0.0, metadata={"help": "TD3's target policy smoothing noise (0: off)"})
     pixel_encoder: str = field(default="shared", metadata={"help": "ddpg: shared (one encoder trained by the critic, DrQ-v2's form) or separate (actor and critic each their own)"})
@@ -152,6 +158,10 @@ def validate(cfg: TrainConfig) -> None:
 
     if cfg.pixel_encoder not in PIXEL_ENCODERS:
         raise SystemExit(f"--pixel-encoder must be one of {', '.join(PIXEL_ENCODERS)}, got {cfg.pixel_encoder!r}")
+    if not 1 <= cfg.action_repeat <= 100:
+        raise SystemExit(f"--action-repeat must be in 1..100, got {cfg.action_repeat}")
+    if cfg.critic_sensors and (cfg.algo not in ("dirl", "ddpg-features", "amddpg") or cfg.encoder_lr > 0):
+        raise SystemExit("--critic-sensors needs a frozen encoder: --algo dirl (without --encoder-lr), ddpg-features or amddpg")
     if cfg.steps < 1 and cfg.episodes < 1:
         raise SystemExit("--steps or --episodes must be at least 1")
     ou_means(cfg)
@@ -274,7 +284,8 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
                       threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps),
                       noise_start=noise, noise_end=0.1 * noise, actor_lr=cfg.actor_lr, pixel_encoder=cfg.pixel_encoder,
                       eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale, il_anchor=cfg.il_anchor,
-                      tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise, ou_mu=ou_means(cfg))
+                      tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise, ou_mu=ou_means(cfg),
+                      action_repeat=cfg.action_repeat, critic_sensors=cfg.critic_sensors)
     if cfg.quick:
         # Episodes of 100 steps, so that some finish (and the learning curve has points) in 600.
         dcfg = dataclasses.replace(dcfg, warmup_steps=100, buffer_size=5000, max_episode_steps=100)
@@ -312,7 +323,8 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
         best.pt. Runs in the learner's thread, so the weights are those being tested."""
         from dirl.il import evaluate_policy
 
-        ev = evaluate_policy(learner.policy(), cfg.track, cfg.reward, cfg.eval_steps, cfg.seed, laps=1)
+        ev = evaluate_policy(learner.policy(), cfg.track, cfg.reward, cfg.eval_steps, cfg.seed, laps=1,
+                             action_repeat=cfg.action_repeat)
         ev = {k: v for k, v in ev.items() if k != "trajectory"}
         col = holder["collector"]
         score = test_score(ev)
@@ -373,7 +385,7 @@ def evaluate_stage(cfg: TrainConfig, run: Path, policies: dict, bar: Bar) -> dic
     for t in tracks:
         for name, pol in policies.items():
             bar.log(f"[eval] {name} on {t}")
-            ev = evaluate_policy(pol, t, cfg.reward, cfg.eval_steps, cfg.seed, laps=1)
+            ev = evaluate_policy(pol, t, cfg.reward, cfg.eval_steps, cfg.seed, laps=1, action_repeat=cfg.action_repeat)
             results[(t, name)] = ev
     return results
 

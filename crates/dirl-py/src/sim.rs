@@ -263,7 +263,8 @@ impl PyVecEnv {
     #[pyo3(signature = (track, num_envs = 1, seed = None, reward = "eq7", max_steps = 10_000, threads = None,
         substeps = 4, random_start = false, perturb = 0.0, start_speed = 0.0, range_finder_angles = None,
         image = true, image_size = (64, 64), hfov = 65.0, render_backend = None, appearance_seed = None,
-        speed_bar = true, expert_speed = 1.0, stall_time = DEFAULT_STALL_TIME, stall_speed = DEFAULT_STALL_SPEED_KMH))]
+        speed_bar = true, expert_speed = 1.0, stall_time = DEFAULT_STALL_TIME, stall_speed = DEFAULT_STALL_SPEED_KMH,
+        action_repeat = 1))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -287,6 +288,7 @@ impl PyVecEnv {
         expert_speed: f64,
         stall_time: f64,
         stall_speed: f64,
+        action_repeat: i64,
     ) -> PyResult<Self> {
         if !(expert_speed.is_finite() && (0.2..=1.5).contains(&expert_speed)) {
             return Err(PyValueError::new_err(format!("expert_speed must be in [0.2, 1.5], got {expert_speed}")));
@@ -299,6 +301,9 @@ impl PyVecEnv {
         }
         if !(1..=100).contains(&substeps) {
             return Err(PyValueError::new_err(format!("substeps must be in 1..=100, got {substeps}")));
+        }
+        if !(1..=100).contains(&action_repeat) {
+            return Err(PyValueError::new_err(format!("action_repeat must be in 1..=100, got {action_repeat}")));
         }
         if let Some(t) = threads
             && !(1..=1024).contains(&t)
@@ -318,6 +323,7 @@ impl PyVecEnv {
         cfg.reward = kind;
         cfg.max_steps = max_steps as u32;
         cfg.substeps = substeps as u32;
+        cfg.action_repeat = action_repeat as u32;
         cfg.start = if random_start { StartMode::Random } else { StartMode::Line };
         cfg.perturb = perturb;
         cfg.start_speed_kmh = start_speed;
@@ -386,6 +392,12 @@ impl PyVecEnv {
     #[getter]
     fn max_steps(&self) -> u32 {
         self.inner.config().max_steps
+    }
+
+    /// Control steps (20 ms) each `step` holds its action for.
+    #[getter]
+    fn action_repeat(&self) -> u32 {
+        self.inner.config().action_repeat
     }
 
     /// Starts new episodes for every car; `seed` re-seeds the batch. Returns `(obs, info)`.

@@ -45,6 +45,12 @@ pub struct EnvConfig {
     pub substeps: u32,
     /// Control step (s): 0.02, as TORCS's SCR server.
     pub control_dt: f64,
+    /// Control steps each action is held for (frame skip): one [`Env::step`] runs this many
+    /// control steps with the same action, returns the sum of their rewards and the state
+    /// after the last, and stops early when one of them ends the episode. 1: every 20 ms.
+    /// Larger values make one action matter more to a learner's critic (the effect of a 20 ms
+    /// action on the return is tiny), and with images one frame is rendered per action.
+    pub action_repeat: u32,
     pub start: StartMode,
     /// Random start perturbation in [0, 1]: lateral offset up to `0.6 * perturb` of the half
     /// width and heading error up to `0.35 * perturb` rad.
@@ -89,6 +95,7 @@ impl EnvConfig {
             max_steps: 10_000,
             substeps: 4,
             control_dt: 0.02,
+            action_repeat: 1,
             start: StartMode::Line,
             perturb: 0.0,
             start_speed_kmh: 0.0,
@@ -107,6 +114,9 @@ impl EnvConfig {
     pub fn validate(&self) -> Result<()> {
         if self.substeps == 0 || self.substeps > 100 {
             return Err(SimError::invalid(format!("substeps must be in 1..=100, got {}", self.substeps)));
+        }
+        if self.action_repeat == 0 || self.action_repeat > 100 {
+            return Err(SimError::invalid(format!("action_repeat must be in 1..=100, got {}", self.action_repeat)));
         }
         if self.max_steps == 0 {
             return Err(SimError::invalid("max_steps must be at least 1"));
@@ -145,7 +155,7 @@ pub struct EnvInfo {
     pub backwards: bool,
     /// Under `stall_speed_kmh` of progress for `stall_time` (see [`EnvConfig::stall_time`]).
     pub stalled: bool,
-    /// Control steps since the reset.
+    /// Control steps (20 ms each, whatever the action repeat) since the reset.
     pub steps: u32,
     /// Consecutive control steps so far under the stall speed.
     pub slow_steps: u32,
@@ -244,8 +254,9 @@ impl Env {
         self.update_sensors(false, [0.0; WHEELS]);
     }
 
-    /// Advances one control step with `action` = (steer, throttle, brake), each clipped to
-    /// its range ([-1, 1], [0, 1], [0, 1]). Non-finite values must be rejected by the caller.
+    /// Applies `action` = (steer, throttle, brake), each clipped to its range ([-1, 1],
+    /// [0, 1], [0, 1]), for `action_repeat` control steps (fewer if the episode ends first);
+    /// the reward is their sum. Non-finite values must be rejected by the caller.
     pub fn step(&mut self, action: [f32; 3]) -> StepOutcome {
         self.step_with_gear(action, None)
     }
@@ -253,6 +264,19 @@ impl Env {
     /// [`Env::step`] with the gear chosen by the driver (-1 reverse, 0 neutral, 1..=6) instead
     /// of the automatic gearbox, as SCR clients do.
     pub fn step_with_gear(&mut self, action: [f32; 3], gear: Option<i32>) -> StepOutcome {
+        let mut total = StepOutcome::default();
+        for _ in 0..self.cfg.action_repeat {
+            let o = self.control_step(action, gear);
+            total = StepOutcome { reward: total.reward + o.reward, terminated: o.terminated, truncated: o.truncated };
+            if o.terminated || o.truncated {
+                break;
+            }
+        }
+        total
+    }
+
+    /// One control step (`control_dt`, `substeps` physics steps) with `action`.
+    fn control_step(&mut self, action: [f32; 3], gear: Option<i32>) -> StepOutcome {
         let cfg = self.cfg.clone();
         let car = &cfg.car;
         let steer = (action[0] as f64).clamp(-1.0, 1.0);

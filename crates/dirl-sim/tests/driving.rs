@@ -225,3 +225,51 @@ fn a_car_that_stands_still_for_two_seconds_has_failed() {
         }
     }
 }
+
+#[test]
+fn an_action_repeated_k_times_is_k_control_steps_with_the_rewards_summed() {
+    let track = Track::load("dirl-speedway").unwrap();
+    let env_with = |repeat: u32| {
+        let mut cfg = EnvConfig::new(track.clone());
+        cfg.action_repeat = repeat;
+        Env::new(Arc::new(cfg), 5)
+    };
+    let (mut single, mut repeated) = (env_with(1), env_with(4));
+    for step in 0..50 {
+        let action = [0.3 * ((step % 7) as f32 / 7.0 - 0.5), 0.8, 0.0];
+        let mut sum = 0.0;
+        for _ in 0..4 {
+            sum += single.step(action).reward;
+        }
+        let o = repeated.step(action);
+        assert!(!o.terminated && !o.truncated);
+        assert_eq!(o.reward.to_bits(), sum.to_bits(), "step {step}: {} against {sum}", o.reward);
+        assert_eq!(repeated.sensors(), single.sensors(), "step {step}");
+        assert_eq!(repeated.info().steps, single.info().steps);
+    }
+    assert_eq!(repeated.info().steps, 200);
+    // An episode that ends inside a repeat ends there: a stall after exactly 2 s = 100 control
+    // steps, i.e. during the 25th action of 4 steps, and the reward is counted to that step only.
+    let mut env = env_with(4);
+    let mut last = Default::default();
+    for _ in 0..25 {
+        last = env.step([0.0, 0.0, 1.0]);
+    }
+    assert!(last.terminated && env.info().stalled && env.info().steps == 100, "{last:?} {:?}", env.info());
+    // Truncation too: max_steps 10 with a repeat of 4 ends on the third action, after 10 steps.
+    let mut cfg = EnvConfig::new(track.clone());
+    cfg.action_repeat = 4;
+    cfg.max_steps = 10;
+    let mut env = Env::new(Arc::new(cfg), 5);
+    assert!(!env.step([0.0, 1.0, 0.0]).truncated && !env.step([0.0, 1.0, 0.0]).truncated);
+    assert!(env.step([0.0, 1.0, 0.0]).truncated && env.info().steps == 10);
+}
+
+#[test]
+fn action_repeat_is_validated() {
+    let mut cfg = EnvConfig::new(Track::load("dirl-speedway").unwrap());
+    cfg.action_repeat = 0;
+    assert!(VecEnv::new(cfg.clone(), 1, 0, Some(1)).is_err());
+    cfg.action_repeat = 101;
+    assert!(VecEnv::new(cfg, 1, 0, Some(1)).is_err());
+}
