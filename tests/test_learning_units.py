@@ -172,9 +172,9 @@ def test_the_exploration_noise_default_depends_on_the_actor_initialisation():
     assert exploration_noise(TrainConfig(algo="dirl", noise=0.0)) == 0.0
 
 
-def test_ou_means_are_configurable_and_checked():
+def test_ou_means_sigmas_and_anchor_dims_are_configurable_and_checked():
     from dirl.ddpg import DDPGConfig
-    from dirl.train import TrainConfig, ou_means, parse_args
+    from dirl.train import TrainConfig, anchor_dims, ou_means, ou_sigmas, parse_args
 
     assert ou_means(TrainConfig()) == DDPGConfig().ou_mu  # the literature's by default
     assert ou_means(parse_args(["--ou-mu", "0,0,0"])) == (0.0, 0.0, 0.0)
@@ -182,6 +182,14 @@ def test_ou_means_are_configurable_and_checked():
     for bad in ("0,0", "0,x,0", "0,nan,0", "0,0,0,0"):
         with pytest.raises(SystemExit, match="--ou-mu"):
             parse_args(["--ou-mu", bad])
+    assert ou_sigmas(TrainConfig()) == DDPGConfig().ou_sigma
+    assert ou_sigmas(parse_args(["--ou-sigma", "0.1,0.3,0.3"])) == (0.1, 0.3, 0.3)
+    for bad in ("0.1,0.3", "0.1,-0.3,0.3", "0.1,inf,0.3"):
+        with pytest.raises(SystemExit, match="--ou-sigma"):
+            parse_args(["--ou-sigma", bad])
+    assert anchor_dims(parse_args(["--il-anchor-dims", "1,0.03,0.03"])) == (1.0, 0.03, 0.03)
+    with pytest.raises(SystemExit, match="--il-anchor-dims"):
+        parse_args(["--il-anchor-dims", "1,-1,0"])
 
 
 def test_action_repeat_is_checked():
@@ -218,6 +226,33 @@ def test_the_il_anchor_pulls_the_actor_back_to_the_il_actor():
         gaps[weight] = (start, gap())
     assert gaps[0.0][1] == pytest.approx(gaps[0.0][0], rel=1e-6), gaps
     assert gaps[10.0][1] < 0.1 * gaps[10.0][0], gaps
+
+
+def test_the_il_anchor_weighs_each_action_dimension_as_configured():
+    """With dims (1, 0, 0) and a flat critic, only the steering is pulled back to IL's."""
+    torch.manual_seed(0)
+    il_actor = ActionNet()
+    b = _batch(64)
+    cfg = DDPGConfig(il_anchor=10.0, actor_lr=1e-3, il_anchor_dims=(1.0, 0.0, 0.0))
+    actor = copy.deepcopy(il_actor)
+    with torch.no_grad():
+        actor.heads.bias.add_(torch.tensor([0.8, -1.0, 1.0]))
+    agent = ActorCritic(cfg, 50, actor=actor, anchor=copy.deepcopy(il_actor))
+    with torch.no_grad():
+        for p in agent.critic.parameters():
+            p.zero_()
+
+    def gaps():
+        with torch.no_grad():
+            return (agent.actor(b["obs"]) - il_actor(b["obs"])).abs().mean(0)
+
+    start = gaps()
+    for _ in range(300):
+        agent.update(b)
+    end = gaps()
+    assert end[0] < 0.1 * start[0], (start, end)
+    # Throttle and brake are not pulled; only their share of the shared hidden layer moves them.
+    assert (end[1:] > 0.5 * start[1:]).all(), (start, end)
 
 
 def test_terminations_do_not_bootstrap_truncations_do():

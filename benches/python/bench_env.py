@@ -1,9 +1,11 @@
 """Rendered env steps per second (physics + sensors + image delivered to numpy) for N = 1, 16,
 64, 256 cars, side by side in the same run with gymnasium's CarRacing-v3 (96x96 pixel
 observations, stepped the way its users step it: a SyncVectorEnv), with the share of a dirl
-step spent in physics and in drawing + readback.
+step spent in physics and in drawing + readback. `--action-repeat k` also times steps that hold
+their action for k control steps (one image per step) and reports simulated 20 ms control
+steps per second for both.
 
-    python benches/python/bench_env.py [--repeats 3] [--seconds 3]
+    python benches/python/bench_env.py [--repeats 3] [--seconds 3] [--action-repeat 4]
 """
 from __future__ import annotations
 
@@ -16,8 +18,9 @@ import numpy as np
 import dirl
 
 
-def bench_dirl(n: int, seconds: float, image: bool = True) -> float:
-    env = dirl.VecEnv(dirl.DEFAULT_TRACK, num_envs=n, seed=0, random_start=True, image=image)
+def bench_dirl(n: int, seconds: float, image: bool = True, action_repeat: int = 1) -> float:
+    """Env steps (actions) per second, summed over the cars."""
+    env = dirl.VecEnv(dirl.DEFAULT_TRACK, num_envs=n, seed=0, random_start=True, image=image, action_repeat=action_repeat)
     env.reset(seed=0)
     actions = np.tile(np.array([[0.0, 0.6, 0.0]], np.float32), (n, 1))
     for _ in range(5):
@@ -48,6 +51,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seconds", type=float, default=3.0)
     p.add_argument("--sizes", default="1,16,64,256")
+    p.add_argument("--action-repeat", type=int, default=0, help="also time this action repeat (0: no)")
     a = p.parse_args()
     sizes = [int(x) for x in a.sizes.split(",")]
     env = dirl.VecEnv(dirl.DEFAULT_TRACK, num_envs=1)
@@ -62,6 +66,18 @@ def main() -> None:
         s = statistics.median(bench_dirl(n, a.seconds, image=False) for _ in range(a.repeats))
         physics_share = r / s  # time per step without images / with images
         print(f"| {n} | {r:,.0f} | {s:,.0f} | {100 * physics_share:.0f} % | {r / cr8:.0f}x |", flush=True)
+    if a.action_repeat > 1:
+        k = a.action_repeat
+        print(f"| N | rendered control steps/s, repeat 1 | repeat {k}: actions/s | repeat {k}: control steps/s | ratio |")
+        print("|---:|---:|---:|---:|---:|")
+        for n in sizes:
+            # Interleaved, so that both see the same machine load.
+            one, rep = [], []
+            for _ in range(a.repeats):
+                one.append(bench_dirl(n, a.seconds))
+                rep.append(bench_dirl(n, a.seconds, action_repeat=k))
+            r1, rk = statistics.median(one), statistics.median(rep)
+            print(f"| {n} | {r1:,.0f} | {rk:,.0f} | {k * rk:,.0f} | {k * rk / r1:.2f}x |", flush=True)
 
 
 if __name__ == "__main__":

@@ -88,6 +88,10 @@ class DDPGConfig:
     DDPG, actor loss -Q(s, mu(s)); w > 0: -Q(s, mu(s)) / mean|Q| + w mean((mu(s) - mu_IL(s))^2),
     the form of TD3+BC (Fujimoto and Gu 2021; w = 1 / alpha, their alpha 2.5 is w 0.4), with the
     frozen IL actor in place of the data's actions."""
+    il_anchor_dims: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Relative weights of the pull on steer, throttle and brake: the pull is
+    mean(sum_d c_d (mu_d - mu_IL_d)^2) / 3, the plain mean square with (1, 1, 1). Lower values
+    for throttle and brake let the reward reshape the speed while the steering stays IL's."""
     twin_q: bool = False
     """TD3's clipped double Q (Fujimoto et al. 2018): two critics, targets from the smaller
     of their target networks' values; the actor follows the first."""
@@ -265,7 +269,8 @@ class ActorCritic(nn.Module):
                 with torch.no_grad():
                     mu_il = self.anchor(obs)
                     q_size = q_mu.abs().mean().clamp_min(1e-6)
-                pull = nn.functional.mse_loss(mu, mu_il)
+                dims = torch.as_tensor(cfg.il_anchor_dims, dtype=mu.dtype, device=mu.device)
+                pull = ((mu - mu_il) ** 2 * dims).mean()
                 actor_loss = -q_mu.mean() / q_size + cfg.il_anchor * pull
                 out["il_pull"] = pull.item()
             self.actor_opt.zero_grad(set_to_none=True)

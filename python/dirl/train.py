@@ -66,6 +66,9 @@ class TrainConfig:
     action_repeat: int = field(default=1, metadata={"help": "RL and every test drive: hold each action for this many 20 ms control "
                                                      "steps (frame skip; the rewards are summed); all step counts then count "
                                                      "actions. The IL stage's demonstrations stay at 20 ms"})
+    ou_sigma: str = field(default="0.3,0.1,0.05", metadata={"help": "sigmas of the OU exploration noise of steer, throttle and brake "
+                                                               "(the literature's by default; the stationary spread of each is "
+                                                               "sigma / sqrt(2 theta), thetas 0.6, 1, 1)"})
     actor_lr: float = field(default=1e-4, metadata={"help": "actor learning rate"})
     reward_scale: float = field(default=1.0, metadata={"help": "the learner's rewards are the env's times this (logs keep the env's)"})
     tau: float = field(default=0.005, metadata={"help": "soft target update rate (DDPGConfig keeps the literature's 0.001)"})
@@ -76,6 +79,8 @@ class TrainConfig:
     target_noise: float = field(default=0.0, metadata={"help": "TD3's target policy smoothing noise (0: off)"})
     pixel_encoder: str = field(default="shared", metadata={"help": "ddpg: shared (one encoder trained by the critic, DrQ-v2's form) or separate (actor and critic each their own)"})
     il_anchor: float = field(default=10.0, metadata={"help": "dirl: weight of the pull towards the IL actor (TD3+BC form; 0: plain DDPG)"})
+    il_anchor_dims: str = field(default="1,1,1", metadata={"help": "dirl: relative weights of the IL pull on steer, throttle and brake "
+                                                            "(e.g. 1,0.03,0.03 keeps IL's steering and lets the reward reshape the speed)"})
     threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
     checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
     quick: bool = field(default=False, metadata={"help": "the same code on tiny budgets (smoke tests)"})
@@ -165,19 +170,37 @@ def validate(cfg: TrainConfig) -> None:
     if cfg.steps < 1 and cfg.episodes < 1:
         raise SystemExit("--steps or --episodes must be at least 1")
     ou_means(cfg)
+    ou_sigmas(cfg)
+    anchor_dims(cfg)
+
+
+def _three_floats(raw, option: str, low: float = -math.inf) -> tuple[float, float, float]:
+    """An option of three finite floats >= `low` (steer, throttle, brake): comma-separated, or a
+    list from a config file."""
+    parts = raw if isinstance(raw, (list, tuple)) else str(raw).split(",")
+    try:
+        xs = tuple(float(x) for x in parts)
+    except (TypeError, ValueError):
+        xs = ()
+    if len(xs) != 3 or not all(math.isfinite(x) and x >= low for x in xs):
+        bound = "" if low == -math.inf else f" >= {low:g}"
+        raise SystemExit(f"{option} must be three finite numbers{bound} (steer, throttle, brake), got {raw!r}")
+    return xs
+
+
+def anchor_dims(cfg: TrainConfig) -> tuple[float, float, float]:
+    """`--il-anchor-dims` as three finite floats >= 0."""
+    return _three_floats(cfg.il_anchor_dims, "--il-anchor-dims", low=0.0)
 
 
 def ou_means(cfg: TrainConfig) -> tuple[float, float, float]:
-    """`--ou-mu` as three finite floats (a config file may also give a list)."""
-    raw = cfg.ou_mu
-    parts = raw if isinstance(raw, (list, tuple)) else str(raw).split(",")
-    try:
-        mu = tuple(float(x) for x in parts)
-    except (TypeError, ValueError):
-        mu = ()
-    if len(mu) != 3 or not all(math.isfinite(x) for x in mu):
-        raise SystemExit(f"--ou-mu must be three finite numbers (steer, throttle, brake), got {raw!r}")
-    return mu
+    """`--ou-mu` as three finite floats."""
+    return _three_floats(cfg.ou_mu, "--ou-mu")
+
+
+def ou_sigmas(cfg: TrainConfig) -> tuple[float, float, float]:
+    """`--ou-sigma` as three finite floats >= 0."""
+    return _three_floats(cfg.ou_sigma, "--ou-sigma", low=0.0)
 
 
 class Bar:
@@ -284,7 +307,8 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
                       threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps),
                       noise_start=noise, noise_end=0.1 * noise, actor_lr=cfg.actor_lr, pixel_encoder=cfg.pixel_encoder,
                       eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale, il_anchor=cfg.il_anchor,
-                      tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise, ou_mu=ou_means(cfg),
+                      tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise, ou_mu=ou_means(cfg), ou_sigma=ou_sigmas(cfg),
+                      il_anchor_dims=anchor_dims(cfg),
                       action_repeat=cfg.action_repeat, critic_sensors=cfg.critic_sensors)
     if cfg.quick:
         # Episodes of 100 steps, so that some finish (and the learning curve has points) in 600.
