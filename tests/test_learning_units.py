@@ -192,6 +192,17 @@ def test_ou_means_sigmas_and_anchor_dims_are_configurable_and_checked():
         parse_args(["--il-anchor-dims", "1,-1,0"])
 
 
+def test_the_shipped_dirl_speed_config_parses_and_validates():
+    from pathlib import Path
+
+    from dirl.train import anchor_dims, ou_sigmas, parse_args
+
+    path = Path(__file__).resolve().parent.parent / "configs" / "dirl-speed.toml"
+    cfg = parse_args(["--config", str(path)])
+    assert cfg.algo == "dirl" and cfg.action_repeat == 4 and cfg.critic_sensors
+    assert anchor_dims(cfg) == (10.0, 0.1, 0.1) and ou_sigmas(cfg) == (0.1, 0.3, 0.3)
+
+
 def test_action_repeat_is_checked():
     from dirl.train import parse_args
 

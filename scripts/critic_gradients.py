@@ -1,0 +1,71 @@
+"""What a DDPG-family run's critic says about the actions: dQ/da along a fixed drive.
+
+Loads `<run>/rl/latest.pt` (or `--checkpoint`), drives the run's IL policy from the start line
+(the same states for every run of one IL policy), and at each step evaluates the run's critic
+at the run's actor's action: Q and its gradient with respect to steer, throttle and brake,
+averaged in curves (d1 <= 10 m), approaching them (10-50 m) and on straights (> 50 m). eq7
+should make the throttle gradient negative in and before curves; a critic that only learned
+which actions go with which states (tiny exploration) gives gradients of one sign everywhere.
+
+    python scripts/critic_gradients.py runs/<run> [--steps 300]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import dirl
+from dirl.ddpg import DDPGConfig, Learner
+from dirl.il import load_il_checkpoint
+from dirl.storage import load_checkpoint
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("run", type=Path)
+    p.add_argument("--checkpoint", type=Path, default=None, help="default <run>/rl/latest.pt")
+    p.add_argument("--steps", type=int, default=300, help="actions of the drive")
+    args = p.parse_args()
+    cfg = json.loads((args.run / "config.json").read_text())
+    if cfg["algo"] != "dirl":
+        raise SystemExit(f"{args.run}: algo {cfg['algo']}; this reads dirl runs (their IL policy drives)")
+    il, _ = load_il_checkpoint(cfg["il_checkpoint"] or args.run / "il" / "il.pt")
+    dcfg = DDPGConfig(algo="dirl", critic_sensors=cfg.get("critic_sensors", False), il_anchor=cfg["il_anchor"],
+                      twin_q=cfg.get("twin_q", False), action_repeat=cfg.get("action_repeat", 1))
+    learner = Learner(dcfg, il, torch.device("cpu"))
+    learner.load_state_dict_all(load_checkpoint(args.checkpoint or args.run / "rl" / "latest.pt")["learner"])
+    agent = learner.agents[0]
+    env = dirl.VecEnv(cfg["track"], num_envs=1, seed=0, reward=cfg["reward"], action_repeat=dcfg.action_repeat,
+                      max_steps=10**6)
+    obs, _ = env.reset(seed=0)
+    i_v, i_d1 = env.sensor_names.index("speedX"), env.sensor_names.index("d1")
+    rows = []
+    for _ in range(args.steps):
+        x = torch.from_numpy(learner.encode(obs["image"], obs["sensors"]))
+        a = agent.act(x).detach().requires_grad_(True)
+        q = agent.critic(agent.critic_encoder(x), a)
+        (grad,) = torch.autograd.grad(q.sum(), a)
+        rows.append((obs["sensors"][0, i_v], obs["sensors"][0, i_d1], q.item(), *grad[0].tolist(), *a.detach()[0].tolist()))
+        with torch.no_grad():
+            il_action = il(torch.from_numpy(obs["image"])).numpy()
+        obs, _, term, _, _ = env.step(il_action)
+        if term[0]:
+            break
+    r = np.array(rows)
+    print(f"{args.run.name} ({cfg['reward']}), {len(r)} states of the IL policy's drive")
+    print("| zone | states | km/h | Q | dQ/dsteer | dQ/dthrottle | dQ/dbrake | share dQ/dthrottle < 0 | actor throttle | actor brake |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for name, m in (("curve (d1 <= 10)", r[:, 1] <= 10), ("approach (10-50)", (r[:, 1] > 10) & (r[:, 1] <= 50)),
+                    ("straight (> 50)", r[:, 1] > 50)):
+        if m.any():
+            z = r[m].mean(0)
+            print(f"| {name} | {m.sum()} | {z[0]:.1f} | {z[2]:,.0f} | {z[3]:.0f} | {z[4]:.0f} | {z[5]:.0f} | "
+                  f"{np.mean(r[m, 4] < 0):.2f} | {z[7]:.2f} | {z[8]:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
