@@ -149,6 +149,18 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     assert (run / "rl" / "tests.csv").is_file()
 
 
+def test_train_quick_with_the_shipped_dirl_speed_config(tmp_path):
+    """configs/dirl-speed.toml end to end: action repeat 4, the asymmetric critic, the
+    per-output anchor; the run says in its report what a step is."""
+    config = os.path.join(os.path.dirname(__file__), "..", "configs", "dirl-speed.toml")
+    r = run_cli(["dirl.train", "--quick", "--config", config, "--out", str(tmp_path), "--no-progress"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    (run,) = list(tmp_path.iterdir())
+    assert "Action repeat 4" in (run / "report.md").read_text()
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["config"]["critic_sensors"] and summary["rl"]["env_steps"] >= 600
+
+
 def test_train_help_documents_every_option():
     r = run_cli(["dirl.train", "--help"])
     assert r.returncode == 0

@@ -80,7 +80,7 @@ class TrainConfig:
     pixel_encoder: str = field(default="shared", metadata={"help": "ddpg: shared (one encoder trained by the critic, DrQ-v2's form) or separate (actor and critic each their own)"})
     il_anchor: float = field(default=10.0, metadata={"help": "dirl: weight of the pull towards the IL actor (TD3+BC form; 0: plain DDPG)"})
     il_anchor_dims: str = field(default="1,1,1", metadata={"help": "dirl: relative weights of the IL pull on steer, throttle and brake "
-                                                            "(e.g. 1,0.03,0.03 keeps IL's steering and lets the reward reshape the speed)"})
+                                                            "(e.g. 10,0.1,0.1 holds IL's steering and lets the reward reshape the speed)"})
     threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
     checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
     quick: bool = field(default=False, metadata={"help": "the same code on tiny budgets (smoke tests)"})
@@ -485,8 +485,11 @@ def write_report(cfg: TrainConfig, run: Path, il_rounds, rl_res, evals, wall: di
     cols = ["track", "policy", "training episodes", "test steps", "total reward", "return (300 steps)",
             "return (3000 steps)", "distance (m)", "lap time (s)", "avg speed (km/h)", "mean abs(trackPos)",
             "km/h in curves", "km/h on straights", "abs(trackPos) in curves", "track completed"]
-    md = [f"# {cfg.algo} on {cfg.track} (reward {cfg.reward}, seed {cfg.seed})", "",
-          "## Test episodes (the paper's Table 7)", "", table(rows, cols), ""]
+    md = [f"# {cfg.algo} on {cfg.track} (reward {cfg.reward}, seed {cfg.seed})", ""]
+    if cfg.action_repeat > 1:
+        md += [f"Action repeat {cfg.action_repeat}: a step is one action held for {cfg.action_repeat} x 20 ms; "
+               "every step count and the 300- and 3000-step returns count actions.", ""]
+    md += ["## Test episodes (the paper's Table 7)", "", table(rows, cols), ""]
     if il_rounds:
         md += ["## IL rounds (DAgger)", "", table(il_rounds, ["round", "beta", "labels", "loss", "eval_distance_m",
                                                                "eval_laps", "eval_lap_time_s", "eval_mean_abs_trackpos",
