@@ -82,6 +82,28 @@ def test_an_asymmetric_critic_sees_the_sensors_and_the_actor_does_not(algo):
         Learner(DDPGConfig(algo="ddpg", critic_sensors=True), None, torch.device("cpu"))
 
 
+def test_il_steering_keeps_the_il_policys_steering_and_learns_the_speed():
+    torch.manual_seed(0)
+    il = ILNet()
+    cfg = DDPGConfig(algo="dirl", batch_size=16, il_steering=True, il_anchor=1.0, actor_lr=1e-2)
+    learner = Learner(cfg, il, torch.device("cpu"))
+    x = torch.randint(0, 255, (8, 3, 64, 64), dtype=torch.uint8)
+    stored = learner.encode(x.numpy())
+    ring = dirl.ReplayRing(64, learner.obs_shape, np.float32, seed=0)
+    rng = np.random.default_rng(0)
+    ring.add_batch(stored, rng.random((8, 3), dtype=np.float32), rng.standard_normal(8).astype(np.float32) * 100,
+                   np.zeros(8, bool), np.zeros(8, bool), stored)
+    for _ in range(20):
+        learner.update(ring, updates_done=10**6)
+    with torch.no_grad():
+        il_a = il(x).numpy()
+    a = learner.act(stored)
+    np.testing.assert_array_equal(a[:, 0], il_a[:, 0])  # the steering is IL's, exactly
+    assert np.abs(a[:, 1:] - il_a[:, 1:]).max() > 1e-3  # the speed has moved
+    with pytest.raises(ValueError, match="il_steering"):
+        Learner(DDPGConfig(algo="ddpg-features", il_steering=True), il, torch.device("cpu"))
+
+
 def test_dirl_actor_starts_from_the_il_action_net():
     il = ILNet()
     learner = Learner(DDPGConfig(algo="dirl"), il, torch.device("cpu"))

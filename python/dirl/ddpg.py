@@ -92,6 +92,9 @@ class DDPGConfig:
     """Relative weights of the pull on steer, throttle and brake: the pull is
     mean(sum_d c_d (mu_d - mu_IL_d)^2) / 3, the plain mean square with (1, 1, 1). Lower values
     for throttle and brake let the reward reshape the speed while the steering stays IL's."""
+    il_steering: bool = False
+    """dirl only (frozen encoder): the actor steers exactly as the frozen IL actor and learns
+    only throttle and brake (`ILSteering`)."""
     twin_q: bool = False
     """TD3's clipped double Q (Fujimoto et al. 2018): two critics, targets from the smaller
     of their target networks' values; the actor follows the first."""
@@ -184,6 +187,22 @@ class FirstColumns(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return x[:, : self.n]
+
+
+class ILSteering(nn.Module):
+    """An actor whose steering is the frozen IL actor's and whose throttle and brake are learned:
+    the reward may reshape the speed but not the line. (A pull on the steering alone cannot
+    hold it: the three heads share their hidden layer, so moving the speed moves the steering.)"""
+
+    def __init__(self, il_actor: nn.Module, actor: nn.Module):
+        super().__init__()
+        self.il = il_actor.requires_grad_(False)
+        self.actor = actor
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            steer = self.il(features)[:, :1]
+        return torch.cat([steer, self.actor(features)[:, 1:]], dim=1)
 
 
 class ActorCritic(nn.Module):
@@ -307,6 +326,8 @@ class Learner:
         fdim = cfg.net.feature_dim
         self.sensor_columns = None
         self.sensor_scale = None
+        if cfg.il_steering and (cfg.algo != "dirl" or cfg.encoder_lr > 0):
+            raise ValueError("il_steering needs algo dirl with the frozen encoder (encoder_lr 0)")
         if cfg.critic_sensors:
             if cfg.algo not in ("dirl", "ddpg-features", "amddpg") or cfg.encoder_lr > 0:
                 raise ValueError("critic_sensors needs a frozen encoder: algo dirl (encoder_lr 0), ddpg-features or amddpg")
@@ -317,6 +338,8 @@ class Learner:
         features_of = (lambda: FirstColumns(fdim)) if cfg.critic_sensors else (lambda: None)
         if cfg.algo == "dirl":
             actor = copy.deepcopy(il_net.action)
+            if cfg.il_steering:
+                actor = ILSteering(copy.deepcopy(il_net.action), actor)
             actor_encoder = features_of()
             if cfg.encoder_lr > 0:
                 # Fine-tune a copy of the encoder with the actor (the frozen one still feeds the

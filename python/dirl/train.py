@@ -81,6 +81,7 @@ class TrainConfig:
     il_anchor: float = field(default=10.0, metadata={"help": "dirl: weight of the pull towards the IL actor (TD3+BC form; 0: plain DDPG)"})
     il_anchor_dims: str = field(default="1,1,1", metadata={"help": "dirl: relative weights of the IL pull on steer, throttle and brake "
                                                             "(e.g. 10,0.1,0.1 holds IL's steering and lets the reward reshape the speed)"})
+    il_steering: bool = field(default=False, metadata={"help": "dirl: steer exactly as the IL policy and learn only throttle and brake"})
     threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
     checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
     quick: bool = field(default=False, metadata={"help": "the same code on tiny budgets (smoke tests)"})
@@ -167,6 +168,8 @@ def validate(cfg: TrainConfig) -> None:
         raise SystemExit(f"--action-repeat must be in 1..100, got {cfg.action_repeat}")
     if cfg.critic_sensors and (cfg.algo not in ("dirl", "ddpg-features", "amddpg") or cfg.encoder_lr > 0):
         raise SystemExit("--critic-sensors needs a frozen encoder: --algo dirl (without --encoder-lr), ddpg-features or amddpg")
+    if cfg.il_steering and (cfg.algo != "dirl" or cfg.encoder_lr > 0):
+        raise SystemExit("--il-steering needs --algo dirl without --encoder-lr")
     if cfg.steps < 1 and cfg.episodes < 1:
         raise SystemExit("--steps or --episodes must be at least 1")
     ou_means(cfg)
@@ -308,7 +311,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
                       noise_start=noise, noise_end=0.1 * noise, actor_lr=cfg.actor_lr, pixel_encoder=cfg.pixel_encoder,
                       eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale, il_anchor=cfg.il_anchor,
                       tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise, ou_mu=ou_means(cfg), ou_sigma=ou_sigmas(cfg),
-                      il_anchor_dims=anchor_dims(cfg),
+                      il_anchor_dims=anchor_dims(cfg), il_steering=cfg.il_steering,
                       action_repeat=cfg.action_repeat, critic_sensors=cfg.critic_sensors)
     if cfg.quick:
         # Episodes of 100 steps, so that some finish (and the learning curve has points) in 600.
