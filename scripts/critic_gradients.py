@@ -35,7 +35,8 @@ def main() -> None:
         raise SystemExit(f"{args.run}: algo {cfg['algo']}; this reads dirl runs (their IL policy drives)")
     il, _ = load_il_checkpoint(cfg["il_checkpoint"] or args.run / "il" / "il.pt")
     dcfg = DDPGConfig(algo="dirl", critic_sensors=cfg.get("critic_sensors", False), il_anchor=cfg["il_anchor"],
-                      twin_q=cfg.get("twin_q", False), action_repeat=cfg.get("action_repeat", 1))
+                      twin_q=cfg.get("twin_q", False), action_repeat=cfg.get("action_repeat", 1),
+                      il_steering=cfg.get("il_steering", False))
     learner = Learner(dcfg, il, torch.device("cpu"))
     learner.load_state_dict_all(load_checkpoint(args.checkpoint or args.run / "rl" / "latest.pt")["learner"])
     agent = learner.agents[0]
