@@ -48,6 +48,8 @@ import dirl
 from dirl.nets import ActionNet, Critic, ILNet, NetConfig, PerceptionNet, pick_device
 
 ALGOS = ("dirl", "ddpg-features", "ddpg", "amddpg")
+#: The algorithms on the frozen IL encoder: the ring stores its features, not images.
+FROZEN_ENCODER_ALGOS = ("dirl", "ddpg-features", "amddpg")
 PIXEL_ENCODERS = ("shared", "separate")
 _ACTION_LOW = torch.as_tensor(dirl.envs.ACTION_LOW, dtype=torch.float32)
 _ACTION_HIGH = torch.as_tensor(dirl.envs.ACTION_HIGH, dtype=torch.float32)
@@ -318,7 +320,7 @@ class Learner:
         self.cfg = cfg
         self.device = device
         self.encoder: nn.Module | None = None
-        if cfg.algo in ("dirl", "ddpg-features", "amddpg"):
+        if cfg.algo in FROZEN_ENCODER_ALGOS:
             if il_net is None:
                 raise ValueError(f"algo {cfg.algo} needs an IL checkpoint (its perception network)")
             self.encoder = copy.deepcopy(il_net.perception).to(device).eval()
@@ -329,12 +331,14 @@ class Learner:
         if cfg.il_steering and (cfg.algo != "dirl" or cfg.encoder_lr > 0):
             raise ValueError("il_steering needs algo dirl with the frozen encoder (encoder_lr 0)")
         if cfg.critic_sensors:
-            if cfg.algo not in ("dirl", "ddpg-features", "amddpg") or cfg.encoder_lr > 0:
+            if cfg.algo not in FROZEN_ENCODER_ALGOS or cfg.encoder_lr > 0:
                 raise ValueError("critic_sensors needs a frozen encoder: algo dirl (encoder_lr 0), ddpg-features or amddpg")
             self.sensor_columns = np.array([dirl.SENSOR_NAMES.index(k) for k in CRITIC_SENSORS])
             self.sensor_scale = np.array(list(CRITIC_SENSORS.values()), np.float32)
         # What the critic reads (the stored observation) and what the actor reads of it.
         cdim = fdim + (len(CRITIC_SENSORS) if cfg.critic_sensors else 0)
+        self.stored_dim = cdim
+        """Floats a stored observation holds when the ring stores features."""
         features_of = (lambda: FirstColumns(fdim)) if cfg.critic_sensors else (lambda: None)
         if cfg.algo == "dirl":
             actor = copy.deepcopy(il_net.action)
@@ -377,7 +381,7 @@ class Learner:
     def obs_shape(self) -> tuple[int, ...]:
         if self.stores_images:
             return (3, *self.cfg.image_size)
-        return (self.cfg.net.feature_dim + (len(self.sensor_scale) if self.sensor_scale is not None else 0),)
+        return (self.stored_dim,)
 
     @torch.no_grad()
     def encode(self, images: np.ndarray, sensors: np.ndarray | None = None) -> np.ndarray:

@@ -160,13 +160,13 @@ def validate(cfg: TrainConfig) -> None:
     for name in ("il_labels", "num_envs", "eval_steps"):
         if getattr(cfg, name) < 1:
             raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")
-    from dirl.ddpg import PIXEL_ENCODERS
+    from dirl.ddpg import FROZEN_ENCODER_ALGOS, PIXEL_ENCODERS
 
     if cfg.pixel_encoder not in PIXEL_ENCODERS:
         raise SystemExit(f"--pixel-encoder must be one of {', '.join(PIXEL_ENCODERS)}, got {cfg.pixel_encoder!r}")
     if not 1 <= cfg.action_repeat <= 100:
         raise SystemExit(f"--action-repeat must be in 1..100, got {cfg.action_repeat}")
-    if cfg.critic_sensors and (cfg.algo not in ("dirl", "ddpg-features", "amddpg") or cfg.encoder_lr > 0):
+    if cfg.critic_sensors and (cfg.algo not in FROZEN_ENCODER_ALGOS or cfg.encoder_lr > 0):
         raise SystemExit("--critic-sensors needs a frozen encoder: --algo dirl (without --encoder-lr), ddpg-features or amddpg")
     if cfg.il_steering and (cfg.algo != "dirl" or cfg.encoder_lr > 0):
         raise SystemExit("--il-steering needs --algo dirl without --encoder-lr")

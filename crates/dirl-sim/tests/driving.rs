@@ -30,6 +30,13 @@ fn env_on(track: Track) -> Env {
     Env::new(Arc::new(cfg), 7)
 }
 
+/// A car on dirl-speedway, with `configure` applied to the default configuration.
+fn speedway_env(seed: u64, configure: impl FnOnce(&mut EnvConfig)) -> Env {
+    let mut cfg = EnvConfig::new(Track::load("dirl-speedway").unwrap());
+    configure(&mut cfg);
+    Env::new(Arc::new(cfg), seed)
+}
+
 /// Steering that keeps the car on the axis of a straight.
 fn hold_axis(env: &Env) -> f32 {
     let s = env.sensors();
@@ -187,12 +194,7 @@ fn same_seed_same_sensors_with_1_and_2_threads() {
 
 #[test]
 fn a_car_that_stands_still_for_two_seconds_has_failed() {
-    let track = Track::load("dirl-speedway").unwrap();
-    let env_with = |stall_time: f64| {
-        let mut cfg = EnvConfig::new(track.clone());
-        cfg.stall_time = stall_time;
-        Env::new(Arc::new(cfg), 3)
-    };
+    let env_with = |stall_time: f64| speedway_env(3, |cfg| cfg.stall_time = stall_time);
     let mut env = env_with(2.0);
     for step in 1..=100 {
         let o = env.step([0.0, 0.0, 1.0]);
@@ -228,12 +230,7 @@ fn a_car_that_stands_still_for_two_seconds_has_failed() {
 
 #[test]
 fn an_action_repeated_k_times_is_k_control_steps_with_the_rewards_summed() {
-    let track = Track::load("dirl-speedway").unwrap();
-    let env_with = |repeat: u32| {
-        let mut cfg = EnvConfig::new(track.clone());
-        cfg.action_repeat = repeat;
-        Env::new(Arc::new(cfg), 5)
-    };
+    let env_with = |repeat: u32| speedway_env(5, |cfg| cfg.action_repeat = repeat);
     let (mut single, mut repeated) = (env_with(1), env_with(4));
     for step in 0..50 {
         let action = [0.3 * ((step % 7) as f32 / 7.0 - 0.5), 0.8, 0.0];
@@ -257,10 +254,10 @@ fn an_action_repeated_k_times_is_k_control_steps_with_the_rewards_summed() {
     }
     assert!(last.terminated && env.info().stalled && env.info().steps == 100, "{last:?} {:?}", env.info());
     // Truncation too: max_steps 10 with a repeat of 4 ends on the third action, after 10 steps.
-    let mut cfg = EnvConfig::new(track.clone());
-    cfg.action_repeat = 4;
-    cfg.max_steps = 10;
-    let mut env = Env::new(Arc::new(cfg), 5);
+    let mut env = speedway_env(5, |cfg| {
+        cfg.action_repeat = 4;
+        cfg.max_steps = 10;
+    });
     assert!(!env.step([0.0, 1.0, 0.0]).truncated && !env.step([0.0, 1.0, 0.0]).truncated);
     assert!(env.step([0.0, 1.0, 0.0]).truncated && env.info().steps == 10);
 }
