@@ -3,7 +3,9 @@
 Drives 8 cars with the IL policy from perturbed random starts, its throttle and brake
 jittered so that speeds vary, records the 50-d features and the sensors, fits a ridge
 regression from the features to speedX, trackPos, angle and d1 on 3/4 of the states and
-prints R^2 and the rmse on the rest.
+prints R^2 and the rmse on the rest (d1 both as it is and capped at 100 m, as eq7 and the
+affordance targets see it). For a net trained with affordances (`--il-affordances`) it also
+prints its affordance head's own R^2 on the same test states.
 
     python scripts/probe_il_features.py runs/<run>/il/il.pt --track ../shared/tracks/g-track-1.xml
 """
@@ -15,7 +17,7 @@ import numpy as np
 import torch
 
 import dirl
-from dirl.il import load_il_checkpoint
+from dirl.il import AFFORDANCES, affordance_targets, load_il_checkpoint
 
 
 def main() -> None:
@@ -29,11 +31,13 @@ def main() -> None:
     env = dirl.VecEnv(args.track, num_envs=8, seed=1, random_start=True, perturb=0.3, max_steps=1500)
     obs, _ = env.reset(seed=1)
     rng = np.random.default_rng(0)
-    feats, sensors = [], []
+    feats, sensors, heads = [], [], []
     for _ in range(args.steps):
         with torch.no_grad():
             f = net.perception(torch.from_numpy(obs["image"]))
             a = net.action(f).numpy()
+            if net.affordance is not None:
+                heads.append(net.affordance(f).numpy())
         feats.append(f.numpy())
         sensors.append(obs["sensors"].copy())
         a[:, 1] = np.clip(a[:, 1] + rng.normal(0, 0.3, len(a)), 0, 1)
@@ -44,12 +48,21 @@ def main() -> None:
     s = np.concatenate(sensors)
     order = rng.permutation(len(x))
     train, test = order[: len(x) * 3 // 4], order[len(x) * 3 // 4:]
-    for name in ("speedX", "trackPos", "angle", "d1"):
-        y = s[:, env.sensor_names.index(name)]
+    def report(name: str, pred: np.ndarray, y: np.ndarray, what: str) -> None:
+        err = pred - y
+        r2 = 1 - (err**2).sum() / ((y - y.mean()) ** 2).sum()
+        print(f"{what} {name}: R^2 {r2:.3f}, rmse {np.sqrt((err**2).mean()):.3g} (std {y.std():.3g}), {len(y)} test states")
+
+    targets = {name: s[:, env.sensor_names.index(name)] for name in ("speedX", "trackPos", "angle", "d1")}
+    targets["d1 (capped at 100 m)"] = np.minimum(targets["d1"], 100.0)
+    for name, y in targets.items():
         w = np.linalg.solve(x[train].T @ x[train] + 1e-3 * np.eye(x.shape[1]), x[train].T @ y[train])
-        err = x[test] @ w - y[test]
-        r2 = 1 - (err**2).sum() / ((y[test] - y[test].mean()) ** 2).sum()
-        print(f"{name}: R^2 {r2:.3f}, rmse {np.sqrt((err**2).mean()):.3g} (std {y.std():.3g}), {len(x)} states")
+        report(name, x[test] @ w, y[test], "linear probe")
+    if heads:
+        head = np.concatenate(heads)[test]
+        true = affordance_targets(s[test], env.sensor_names)
+        for j, (name, (_, scale)) in enumerate(AFFORDANCES.items()):
+            report(name, head[:, j] / scale, true[:, j] / scale, "affordance head")
 
 
 if __name__ == "__main__":

@@ -48,6 +48,77 @@ def test_bad_image_shapes_raise():
         PerceptionNet(NetConfig(image_size=(16, 16)))
 
 
+def test_affordance_targets_are_the_scaled_clipped_sensors():
+    from dirl.il import AFFORDANCES, affordance_targets
+
+    names = ["speedX", "angle", "trackPos", "d1", "rpm"]
+    s = np.array([[120.0, 0.1, -0.5, 30.0, 5000.0], [20.0, -4.0, 3.0, 400.0, 1000.0]], np.float32)
+    t = affordance_targets(s, names)
+    assert t.shape == (2, len(AFFORDANCES)) and t.dtype == np.float32
+    col = {k: i for i, k in enumerate(AFFORDANCES)}
+    assert t[0, col["speedX"]] == pytest.approx(1.2) and t[0, col["d1"]] == pytest.approx(0.6)
+    assert t[0, col["trackPos"]] == pytest.approx(-0.5) and t[0, col["angle"]] == pytest.approx(0.1)
+    # Capped: d1 at 100 m, trackPos at 2, angle at pi.
+    assert t[1, col["d1"]] == pytest.approx(2.0) and t[1, col["trackPos"]] == pytest.approx(2.0)
+    assert t[1, col["angle"]] == pytest.approx(-np.pi)
+
+
+def _images_with_a_brightness_target(n: int, rng: np.random.Generator):
+    """Random images whose mean brightness is the first affordance target (the rest zero)."""
+    level = rng.uniform(0, 1, n).astype(np.float32)
+    images = (rng.uniform(0, 60, (n, 3, 64, 64)) + level[:, None, None, None] * 190).astype(np.uint8)
+    targets = np.zeros((n, 4), np.float32)
+    targets[:, 0] = level
+    return images, rng.uniform(0, 1, (n, 3)).astype(np.float32), targets
+
+
+def test_the_affordance_head_learns_beside_the_actions_and_round_trips(tmp_path):
+    from dirl.il import ILConfig, load_il_checkpoint, save_il_checkpoint, train
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    images, actions, targets = _images_with_a_brightness_target(256, rng)
+    net = ILNet(NetConfig(affordances=4))
+    x = torch.from_numpy(images)
+
+    def aff_mse():
+        with torch.no_grad():
+            return float(((net.affordance(net.perception(x)) - torch.from_numpy(targets)) ** 2).mean())
+
+    before = aff_mse()
+    cfg = ILConfig(epochs=30, max_updates=0, batch_size=64, affordance_weight=1.0)
+    train(net, images, actions, cfg, torch.device("cpu"), rng, affordances=targets)
+    assert aff_mse() < 0.2 * before
+    # Without the weight the head is not trained (and no targets are needed).
+    head = copy.deepcopy(net.affordance.state_dict())
+    train(net, images, actions, ILConfig(epochs=1, affordance_weight=0.0), torch.device("cpu"), rng)
+    assert all(torch.equal(v, net.affordance.state_dict()[k]) for k, v in head.items())
+    with pytest.raises(ValueError, match="affordance targets must be"):
+        train(net, images, actions, cfg, torch.device("cpu"), rng, affordances=targets[:10])
+    # The checkpoint keeps the head; one that names a head but lacks its weights is refused.
+    save_il_checkpoint(tmp_path / "il.pt", net, cfg, [])
+    loaded, ck = load_il_checkpoint(tmp_path / "il.pt")
+    with torch.no_grad():
+        assert torch.equal(loaded.affordance(loaded.perception(x[:8])), net.affordance(net.perception(x[:8])))
+    del ck["affordance"]
+    save_checkpoint(tmp_path / "broken.pt", ck)
+    with pytest.raises(ValueError, match="no weights for it"):
+        load_il_checkpoint(tmp_path / "broken.pt")
+    # A net without a head saves and loads as before.
+    plain = ILNet()
+    save_il_checkpoint(tmp_path / "plain.pt", plain, ILConfig(), [])
+    assert load_il_checkpoint(tmp_path / "plain.pt")[0].affordance is None
+
+
+def test_il_affordances_option_is_checked():
+    from dirl.train import parse_args
+
+    assert parse_args(["--il-affordances", "0.5"]).il_affordances == 0.5
+    for bad in ("-1", "nan"):
+        with pytest.raises(SystemExit, match="--il-affordances"):
+            parse_args(["--il-affordances", bad])
+
+
 def test_ou_noise_statistics_match_its_parameters():
     rng = np.random.default_rng(0)
     cfg = DDPGConfig()
@@ -203,13 +274,17 @@ def test_the_shipped_dirl_speed_config_parses_and_validates():
     assert anchor_dims(cfg) == (10.0, 0.1, 0.1) and ou_sigmas(cfg) == (0.1, 0.3, 0.3)
 
 
-def test_action_repeat_is_checked():
+def test_action_repeat_and_n_step_are_checked():
     from dirl.train import parse_args
 
     assert parse_args(["--action-repeat", "4"]).action_repeat == 4
     for bad in ("0", "101"):
         with pytest.raises(SystemExit, match="--action-repeat"):
             parse_args(["--action-repeat", bad])
+    assert parse_args(["--n-step", "3"]).n_step == 3
+    for bad in ("0", "101"):
+        with pytest.raises(SystemExit, match="--n-step"):
+            parse_args(["--n-step", bad])
 
 
 def test_the_il_anchor_pulls_the_actor_back_to_the_il_actor():
@@ -285,6 +360,62 @@ def test_terminations_do_not_bootstrap_truncations_do():
         results[term] = out["q"]
     assert results[1.0] == pytest.approx(1.0, abs=0.1)
     assert results[0.0] == pytest.approx(1.0 + 0.9 * 10.0, abs=0.3)
+
+
+def test_n_step_targets_bootstrap_with_gamma_to_the_n():
+    """Q' = 10, reward 1, gamma 0.9, n 3: the critic learns 1 + 0.9^3 * 10."""
+    torch.manual_seed(0)
+    agent = ActorCritic(DDPGConfig(gamma=0.9, tau=0.0, critic_lr=3e-3, n_step=3), 50)
+    with torch.no_grad():
+        for p in agent.critic_target.parameters():
+            p.zero_()
+        agent.critic_target.net[-1].bias.fill_(10.0)
+    b = _batch(64)
+    b["rewards"] = torch.ones(64)
+    b["terminated"] = torch.zeros(64)
+    for _ in range(400):
+        out = agent.update(b, train_actor=False)
+    assert out["q"] == pytest.approx(1.0 + 0.9**3 * 10.0, abs=0.3)
+
+
+def _drive_accumulator(n: int, rewards: list[float], end: str):
+    """Feeds one car's episode (obs t = [t], reward t, ending in `end`) through an
+    NStepAccumulator for two cars (car 1 idle) and returns what it emitted, concatenated."""
+    from dirl.ddpg import NStepAccumulator
+
+    acc = NStepAccumulator(n, 0.5, num_envs=2)
+    got = []
+    for t, r in enumerate(rewards):
+        last = t == len(rewards) - 1
+        out = acc.add(np.array([0]), np.array([[t]], np.float32), np.array([[t, 0, 0]], np.float32), np.array([r]),
+                      np.array([last and end == "terminated"]), np.array([last and end == "truncated"]),
+                      np.array([[t + 1]], np.float32))
+        if out is not None:
+            got.append(out)
+    return [np.concatenate(x) for x in zip(*got, strict=True)]
+
+
+def test_n_step_accumulator_sums_discounted_rewards_and_treats_episode_ends():
+    rewards = [1.0, 2.0, 4.0, 8.0, 16.0]
+    # n = 1: every transition as it came.
+    obs, act, rew, term, trunc, nxt = _drive_accumulator(1, rewards, "terminated")
+    assert rew.tolist() == rewards and nxt[:, 0].tolist() == [1, 2, 3, 4, 5] and term.tolist() == [0, 0, 0, 0, 1]
+    # n = 3, terminated: full sums from s_t to s_t+3, then the last two with what is left, terminated.
+    obs, act, rew, term, trunc, nxt = _drive_accumulator(3, rewards, "terminated")
+    assert obs[:, 0].tolist() == [0, 1, 2, 3, 4] and act[:, 0].tolist() == [0, 1, 2, 3, 4]
+    assert rew.tolist() == [1 + 1 + 1, 2 + 2 + 2, 4 + 4 + 4, 8 + 8, 16]
+    assert nxt[:, 0].tolist() == [3, 4, 5, 5, 5]
+    assert term.tolist() == [False, False, True, True, True] and not trunc.any()
+    # n = 3, truncated: the full-length transitions only; the last one bootstraps (truncated).
+    obs, act, rew, term, trunc, nxt = _drive_accumulator(3, rewards, "truncated")
+    assert obs[:, 0].tolist() == [0, 1, 2] and nxt[:, 0].tolist() == [3, 4, 5]
+    assert trunc.tolist() == [False, False, True] and not term.any()
+    # An episode shorter than n that is truncated leaves nothing to store.
+    assert _drive_accumulator(3, [1.0, 2.0], "truncated") == []
+    with pytest.raises(ValueError, match="n_step"):
+        from dirl.ddpg import NStepAccumulator
+
+        NStepAccumulator(0, 0.9, 1)
 
 
 def test_twin_critics_bootstrap_from_the_smaller_target():

@@ -175,12 +175,23 @@ def test_train_quick_with_the_shipped_dirl_speed_config(tmp_path):
     """configs/dirl-speed.toml end to end: action repeat 4, the asymmetric critic, the
     per-output anchor; the run says in its report what a step is."""
     config = os.path.join(os.path.dirname(__file__), "..", "configs", "dirl-speed.toml")
-    r = run_cli(["dirl.train", "--quick", "--config", config, "--out", str(tmp_path), "--no-progress"])
+    r = run_cli(["dirl.train", "--quick", "--config", config, "--il-affordances", "1", "--out", str(tmp_path),
+                 "--no-progress"])
     assert r.returncode == 0, r.stderr[-3000:]
     (run,) = list(tmp_path.iterdir())
     assert "Action repeat 4" in (run / "report.md").read_text()
     summary = json.loads((run / "summary.json").read_text())
     assert summary["config"]["critic_sensors"] and summary["rl"]["env_steps"] >= 600
+    # The IL stage trained an affordance head on the labelled states' true sensors and kept both.
+    from dirl.il import AFFORDANCES, load_il_checkpoint
+    from dirl.storage import load_dataset
+
+    net, _ = load_il_checkpoint(run / "il" / "il.pt")
+    assert net.affordance is not None and net.affordance.out_features == len(AFFORDANCES)
+    arrays, _ = load_dataset(run / "il" / "dataset.npz")
+    assert arrays["affordances"].shape == (len(arrays["actions"]), len(AFFORDANCES))
+    speeds = arrays["affordances"][:, list(AFFORDANCES).index("speedX")]
+    assert speeds.max() > 0.2  # the cars drove: over 20 km/h, labelled as speedX x 0.01
 
 
 def test_train_help_documents_every_option():

@@ -24,7 +24,12 @@ Algorithms (`algo`):
   actor initialisation and the aggregation.
 
 Targets: y = r + gamma (1 - terminated) Q'(s', mu'(s')): terminations do not bootstrap,
-truncations (time limits) do, from their true final observation (the ring keeps it).
+truncations (time limits) do, from their true final observation (the ring keeps it). With
+`n_step` = n > 1 the collector stores n-step transitions (s_t, a_t, R, s_t+n) with
+R = r_t + gamma r_t+1 + ... + gamma^(n-1) r_t+n-1 and the target is R + gamma^n (1 - terminated)
+Q'(s_t+n, mu'(s_t+n)) (Sutton 1988; as in D4PG, Barth-Maron et al. 2018, and Rainbow): an
+episode's last n - 1 steps are stored with their shorter sums when it terminated (no bootstrap,
+so exact), and dropped when it was truncated (their bootstrap would need gamma^m, m < n).
 
 Exploration: an Ornstein-Uhlenbeck process per car and action dimension,
 dx = theta (mu - x) dt + sigma sqrt(dt) N(0, 1) with dt = 0.02 s x action_repeat (steer theta 0.6 mu 0 sigma
@@ -117,6 +122,8 @@ class DDPGConfig:
     action_repeat: int = 1
     """Each action is held for this many 20 ms control steps (the env sums their rewards);
     every step count here (total, warm-up, episode length, test drives) counts actions."""
+    n_step: int = 1
+    """Steps summed into one stored transition (1: plain one-step targets); see the module doc."""
     amddpg_k: int = 3
     pixel_encoder: str = "shared"
     """ddpg only: "shared" (one encoder, trained by the critic) or "separate" (one each)."""
@@ -269,7 +276,7 @@ class ActorCritic(nn.Module):
             q_next = self.critic_target(next_feats, next_act)
             if self.critic2_target is not None:
                 q_next = torch.min(q_next, self.critic2_target(next_feats, next_act))
-            y = rew + cfg.gamma * (1.0 - term) * q_next
+            y = rew + cfg.gamma ** cfg.n_step * (1.0 - term) * q_next
         feats = self.critic_encoder(obs)
         q = self.critic(feats, act)
         critic_loss = nn.functional.mse_loss(q, y)
@@ -449,6 +456,43 @@ def noise_scale(cfg: DDPGConfig, step: int) -> float:
     return cfg.noise_start + (cfg.noise_end - cfg.noise_start) * frac
 
 
+class NStepAccumulator:
+    """Turns each car's one-step transitions into n-step ones (the module doc says how episode
+    ends are treated); with n = 1 it passes every transition through unchanged."""
+
+    def __init__(self, n: int, gamma: float, num_envs: int):
+        if n < 1:
+            raise ValueError(f"n_step must be at least 1, got {n}")
+        self.n = n
+        self.discounts = gamma ** np.arange(n)
+        self.pending: list[list[tuple]] = [[] for _ in range(num_envs)]
+        """Per car, (obs, action, reward) of the steps not yet stored, oldest first."""
+
+    def add(self, cars: np.ndarray, obs, actions, rewards, terminated, truncated, next_obs) -> tuple | None:
+        """One step of the cars `cars` (row j of each array is car cars[j]). Returns what is
+        ready to store, as the arrays (obs, actions, rewards, terminated, truncated, next_obs)
+        of `ReplayRing.add_batch`, or None."""
+        out = []
+        for j, car in enumerate(cars):
+            p = self.pending[car]
+            p.append((obs[j], actions[j], float(rewards[j])))
+            term, trunc = bool(terminated[j]), bool(truncated[j])
+            if term:  # every pending step, with its remaining rewards: none bootstraps
+                ready = len(p)
+            else:
+                ready = 1 if len(p) == self.n else 0
+            for _ in range(ready):
+                ret = float(np.dot(self.discounts[: len(p)], [r for _, _, r in p]))
+                out.append((p[0][0], p[0][1], ret, term, trunc and len(p) == self.n, next_obs[j]))
+                p.pop(0)
+            if term or trunc:
+                p.clear()
+        if not out:
+            return None
+        o, a, r, te, tr, nx = zip(*out, strict=True)
+        return (np.stack(o), np.stack(a), np.array(r, np.float32), np.array(te), np.array(tr), np.stack(nx))
+
+
 class Collector:
     """Steps the training cars with the learner's actions plus OU noise and feeds the ring.
     Keeps per-episode statistics. Thread-safe enough for one collector thread and one learner:
@@ -466,6 +510,7 @@ class Collector:
         self.noise = OUNoise(cfg.num_envs, cfg.ou_theta, cfg.ou_mu, cfg.ou_sigma, cfg.ou_dt * cfg.action_repeat, rng)
         self.agent_of_env = np.arange(cfg.num_envs) % len(learner.agents)
         self.ended = np.zeros(cfg.num_envs, bool)
+        self.n_step = NStepAccumulator(cfg.n_step, cfg.gamma, cfg.num_envs)
         self.steps = 0
         self.ep_return = np.zeros(cfg.num_envs)
         self.ep_len = np.zeros(cfg.num_envs, int)
@@ -492,7 +537,10 @@ class Collector:
             nxt = self.learner.encode(obs["image"], obs["sensors"])
         keep = ~self.ended  # the step after an episode end is the reset step: not a transition
         if keep.any():
-            self.ring.add_batch(self.stored[keep], a[keep], r[keep], term[keep], trunc[keep], nxt[keep])
+            ready = self.n_step.add(np.flatnonzero(keep), self.stored[keep], a[keep], r[keep], term[keep],
+                                    trunc[keep], nxt[keep])
+            if ready is not None:
+                self.ring.add_batch(*ready)
         self.steps += int(keep.sum())
         self.ep_return[keep] += r[keep]
         self.ep_len[keep] += 1

@@ -8,9 +8,17 @@ except that on each step each car executes the expert's action with probability
 all earlier ones and the network is retrained on the aggregate (warm-started). Episodes start
 at random points of the track, optionally perturbed (offset and angled), so the data covers
 recoveries.
+
+Affordances (`ILConfig.affordance_weight` > 0): the net's features also feed a linear head
+trained to predict `AFFORDANCES` of the labelled state (the true speed, lateral position,
+heading error and distance to the next curve, scaled), the "direct perception" of DeepDriving
+(Chen et al. 2015) as an auxiliary task (Jaderberg et al. 2017). The loss is
+mse(actions) + w mse(affordances): the features then hold what the expert's actions alone do
+not need, which a later stage (DIRL on the frozen encoder) may. The policy is unchanged.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -30,6 +38,19 @@ Progress = Callable[[str, dict], None]
 
 def _quiet(stage: str, stats: dict) -> None:
     pass
+
+
+#: What the affordance head predicts: sensor -> (cap, scale); target = clip(s, -cap, cap) * scale,
+#: each about in [-1, 2]. d1 is capped at 100 m: eq7 treats every d1 beyond 50 m alike.
+AFFORDANCES: dict[str, tuple[float, float]] = {
+    "speedX": (300.0, 0.01), "trackPos": (2.0, 1.0), "angle": (math.pi, 1.0), "d1": (100.0, 0.02),
+}
+
+
+def affordance_targets(sensors: np.ndarray, names: list[str]) -> np.ndarray:
+    """(M, len(AFFORDANCES)) float32 targets of the affordance head for sensor rows (M, S)."""
+    cols = [np.clip(sensors[:, names.index(k)], -cap, cap) * scale for k, (cap, scale) in AFFORDANCES.items()]
+    return np.nan_to_num(np.stack(cols, axis=1)).astype(np.float32)
 
 
 @dataclass
@@ -68,6 +89,8 @@ class ILConfig:
     expert_speed: float = 0.7
     """The demonstrator drives at this fraction of the expert's full speed (more margin for a
     learner that imitates it imperfectly; 0.85 gave no completed lap, 0.7 did)."""
+    affordance_weight: float = 0.0
+    """Weight w of the affordance loss (0: no affordance head); see the module's doc."""
     keep_best: bool = True
     """Return the round whose test drive went furthest (laps first, then distance) rather than
     the last round: DAgger's rounds do not improve monotonically."""
@@ -93,13 +116,14 @@ def policy_actions(net: ILNet, images: np.ndarray, device: torch.device) -> np.n
 
 
 def collect(env: dirl.VecEnv, labels: int, beta: float, net: ILNet | None, device: torch.device,
-            rng: np.random.Generator, progress: Progress = _quiet) -> tuple[np.ndarray, np.ndarray, dict]:
+            rng: np.random.Generator, progress: Progress = _quiet) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Drives `env` with the beta-mixture of expert and `net` until `labels` states are
-    labelled by the expert. Returns (images uint8 (M, 3, H, W), expert actions (M, 3), stats)."""
+    labelled by the expert. Returns (images uint8 (M, 3, H, W), expert actions (M, 3),
+    affordance targets (M, len(AFFORDANCES)), stats)."""
     n = env.num_envs
     steps = math.ceil(labels / n)
     obs, _ = env.observe()
-    images, actions = [], []
+    images, actions, affordances = [], [], []
     expert_steps = 0
     failures = 0
     t0 = time.perf_counter()
@@ -107,6 +131,7 @@ def collect(env: dirl.VecEnv, labels: int, beta: float, net: ILNet | None, devic
         label = env.expert_actions()
         images.append(obs["image"])
         actions.append(label)
+        affordances.append(affordance_targets(obs["sensors"], env.sensor_names))
         if net is None or beta >= 1.0:
             executed = label
             expert_steps += n
@@ -121,20 +146,29 @@ def collect(env: dirl.VecEnv, labels: int, beta: float, net: ILNet | None, devic
             progress("collect", {"labels": (i + 1) * n, "of": steps * n})
     imgs = np.concatenate(images)[:labels]
     acts = np.concatenate(actions)[:labels]
+    affs = np.concatenate(affordances)[:labels]
     stats = {"labels": len(acts), "expert_share": expert_steps / (steps * n), "failures": failures,
              "collect_s": time.perf_counter() - t0}
-    return imgs, acts, stats
+    return imgs, acts, affs, stats
 
 
 def train(net: ILNet, images: np.ndarray, actions: np.ndarray, cfg: ILConfig, device: torch.device,
-          rng: np.random.Generator, progress: Progress = _quiet) -> list[float]:
+          rng: np.random.Generator, progress: Progress = _quiet,
+          affordances: np.ndarray | None = None) -> list[float]:
     """Fits `net` to (images, actions) with MSE for `cfg.epochs` epochs or `cfg.max_updates`
-    gradient steps, whichever comes first; returns the epochs' mean losses."""
+    gradient steps, whichever comes first; returns the epochs' mean losses (of the actions).
+    With an affordance head and `cfg.affordance_weight` > 0 the loss adds w times the MSE of
+    the head's prediction of `affordances` (M, len(AFFORDANCES))."""
+    use_aff = net.affordance is not None and cfg.affordance_weight > 0
+    if use_aff and (affordances is None or affordances.shape != (len(images), net.affordance.out_features)):
+        raise ValueError(f"affordance targets must be ({len(images)}, {net.affordance.out_features}), "
+                         f"got {None if affordances is None else affordances.shape}")
     net.train()
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
     loss_fn = nn.MSELoss()
     x_all = torch.from_numpy(images)
     y_all = torch.from_numpy(actions)
+    aff_all = torch.from_numpy(affordances) if use_aff else None
     losses = []
     m = len(images)
     updates = 0
@@ -151,9 +185,13 @@ def train(net: ILNet, images: np.ndarray, actions: np.ndarray, cfg: ILConfig, de
             idx = torch.from_numpy(perm[j:j + cfg.batch_size])
             x = x_all[idx].to(device)
             y = y_all[idx].to(device)
-            loss = loss_fn(net(x), y)
+            feats = net.perception(x)
+            loss = loss_fn(net.action(feats), y)
+            full_loss = loss
+            if use_aff:
+                full_loss = loss + cfg.affordance_weight * loss_fn(net.affordance(feats), aff_all[idx].to(device))
             opt.zero_grad(set_to_none=True)
-            loss.backward()
+            full_loss.backward()
             opt.step()
             total += loss.item() * len(idx)
             seen += len(idx)
@@ -254,22 +292,25 @@ def run_dagger(cfg: ILConfig, out_dir: Path | None = None, progress: Progress = 
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     device = pick_device(cfg.device)
-    net = ILNet(cfg.net).to(device)
+    net_cfg = dataclasses.replace(cfg.net, affordances=len(AFFORDANCES) if cfg.affordance_weight > 0 else 0)
+    net = ILNet(net_cfg).to(device)
     env = make_collect_env(cfg, cfg.seed)
     env.reset(seed=cfg.seed)
     images = np.zeros((0, 3, *cfg.image_size), np.uint8)
     actions = np.zeros((0, 3), np.float32)
+    affordances = np.zeros((0, len(AFFORDANCES)), np.float32)
     rounds = []
     best = (-1, -1.0, 0)  # (laps, distance, round)
     best_state = None
     for k in range(cfg.dagger_rounds + 1):
         beta = beta_for_round(cfg, k)
         progress("round", {"round": k, "beta": beta})
-        imgs, acts, cstats = collect(env, cfg.labels, beta, None if k == 0 else net, device, rng, progress)
+        imgs, acts, affs, cstats = collect(env, cfg.labels, beta, None if k == 0 else net, device, rng, progress)
         images = np.concatenate([images, imgs])
         actions = np.concatenate([actions, acts])
+        affordances = np.concatenate([affordances, affs])
         t0 = time.perf_counter()
-        losses = train(net, images, actions, cfg, device, rng, progress)
+        losses = train(net, images, actions, cfg, device, rng, progress, affordances)
         train_s = time.perf_counter() - t0
         ev = evaluate_policy(net_policy(net, device), cfg.track, cfg.reward, cfg.eval_steps, cfg.seed,
                              cfg.image_size, horizon=0, progress=progress)
@@ -286,37 +327,47 @@ def run_dagger(cfg: ILConfig, out_dir: Path | None = None, progress: Progress = 
         net.load_state_dict(best_state)
     for r in rounds:
         r["selected"] = r["round"] == (best[2] if cfg.keep_best else cfg.dagger_rounds)
-    result = {"net": net, "images": images, "actions": actions, "rounds": rounds, "device": str(device),
+    result = {"net": net, "images": images, "actions": actions, "affordances": affordances, "rounds": rounds,
+              "device": str(device),
               "selected_round": best[2] if cfg.keep_best else cfg.dagger_rounds}
     if out_dir is not None:
-        save_il(out_dir, cfg, net, images, actions, rounds)
+        save_il(out_dir, cfg, net, images, actions, rounds, affordances)
     return result
 
 
 def save_il(out_dir: Path, cfg: ILConfig, net: ILNet, images: np.ndarray, actions: np.ndarray,
-            rounds: list[dict]) -> None:
+            rounds: list[dict], affordances: np.ndarray | None = None) -> None:
     out_dir = Path(out_dir)
     meta = {"track": cfg.track, "seed": cfg.seed, "count": int(len(actions)),
             "image_size": list(cfg.image_size), "format": "dirl-il-dataset-1",
             "arrays": {"images": "uint8 (M, 3, H, W)", "actions": "float32 (M, 3) steer, throttle, brake"}}
-    save_dataset(out_dir / "dataset.npz", {"images": images, "actions": actions}, meta)
+    arrays = {"images": images, "actions": actions}
+    if affordances is not None:
+        arrays["affordances"] = affordances
+        meta["arrays"]["affordances"] = "float32 (M, A) " + ", ".join(
+            f"clip({k}, +-{cap:g}) x {scale:g}" for k, (cap, scale) in AFFORDANCES.items())
+    save_dataset(out_dir / "dataset.npz", arrays, meta)
     save_il_checkpoint(out_dir / "il.pt", net, cfg, rounds)
 
 
 def save_il_checkpoint(path: Path, net: ILNet, cfg: ILConfig, rounds: list[dict]) -> None:
-    """Both parts of the IL net and their configuration (the DDPG stage loads them)."""
+    """Both parts of the IL net (and its affordance head, if any) and their configuration (the
+    DDPG stage loads them)."""
     clean_rounds = [{k: (float(v) if isinstance(v, (np.floating, float)) else v) for k, v in r.items()} for r in rounds]
     cfg_d = asdict(cfg)
-    cfg_d["net"] = cfg.net.to_dict()
+    cfg_d["net"] = net.cfg.to_dict()
     cfg_d["image_size"] = list(cfg.image_size)
-    save_checkpoint(path, {
+    ck = {
         "format": "dirl-il-checkpoint-1",
-        "net_config": cfg.net.to_dict(),
+        "net_config": net.cfg.to_dict(),
         "perception": net.perception.state_dict(),
         "action": net.action.state_dict(),
         "il_config": cfg_d,
         "rounds": clean_rounds,
-    })
+    }
+    if net.affordance is not None:
+        ck["affordance"] = net.affordance.state_dict()
+    save_checkpoint(path, ck)
 
 
 def load_il_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> tuple[ILNet, dict]:
@@ -327,6 +378,10 @@ def load_il_checkpoint(path: str | Path, device: str | torch.device = "cpu") -> 
     net = ILNet(NetConfig.from_dict(ck["net_config"]))
     net.perception.load_state_dict(ck["perception"])
     net.action.load_state_dict(ck["action"])
+    if net.affordance is not None:
+        if "affordance" not in ck:
+            raise ValueError(f"{path}: its net_config has an affordance head but the checkpoint holds no weights for it")
+        net.affordance.load_state_dict(ck["affordance"])
     return net.to(device).eval(), ck
 
 

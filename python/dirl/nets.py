@@ -9,6 +9,9 @@ perception network and an action network, and the DDPG critic.
   Input: raw uint8 images (N, 3, H, W); normalised inside (x / 255 - 0.5), so a checkpoint
   works on what the environment returns.
 - `ActionNet`: FC `feature_dim`-10 -> heads: steer (tanh), throttle (sigmoid), brake (sigmoid).
+- Optionally (`NetConfig.affordances` > 0) a linear affordance head on the features, trained
+  beside the action heads to predict scaled true-state quantities (`dirl.il.AFFORDANCES`), so
+  that the features hold what a reward such as eq7 needs; the policy does not use it.
 - `Critic`: Q(features, action) -> one value (a single Q-value is the correct DDPG critic; the
   paper's "values of three actions" would be a different algorithm).
 """
@@ -38,6 +41,8 @@ class NetConfig:
     feature_dim: int = 50
     fc1: int = 100
     fc3: int = 10
+    affordances: int = 0
+    """Outputs of the affordance head (0: no head)."""
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -111,6 +116,7 @@ class ILNet(nn.Module):
         self.cfg = cfg
         self.perception = PerceptionNet(cfg)
         self.action = ActionNet(cfg)
+        self.affordance = nn.Linear(cfg.feature_dim, cfg.affordances) if cfg.affordances else None
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         return self.action(self.perception(images))

@@ -43,6 +43,8 @@ class TrainConfig:
     dagger_rounds: int = field(default=5, metadata={"help": "DAgger rounds after the demonstrations"})
     il_epochs: int = field(default=8, metadata={"help": "training epochs over the aggregate after each IL round"})
     il_max_updates: int = field(default=600, metadata={"help": "at most this many gradient steps per IL round (0: no cap)"})
+    il_affordances: float = field(default=0.0, metadata={"help": "weight of the IL net's affordance loss: its features also learn "
+                                                                 "the speed, trackPos, angle and distance to the next curve (0: off)"})
     episodes: int = field(default=0, metadata={"help": "stop RL after this many training episodes (0: use --steps)"})
     steps: int = field(default=40_000, metadata={"help": "RL environment steps (summed over cars)"})
     num_envs: int = field(default=4, metadata={"help": "cars collecting RL experience in parallel"})
@@ -82,6 +84,7 @@ class TrainConfig:
     il_anchor_dims: str = field(default="1,1,1", metadata={"help": "dirl: relative weights of the IL pull on steer, throttle and brake "
                                                             "(e.g. 10,0.1,0.1 holds IL's steering and lets the reward reshape the speed)"})
     il_steering: bool = field(default=False, metadata={"help": "dirl: steer exactly as the IL policy and learn only throttle and brake"})
+    n_step: int = field(default=1, metadata={"help": "n-step targets: each stored transition sums n rewards and bootstraps with gamma^n (1: one-step)"})
     threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
     checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
     quick: bool = field(default=False, metadata={"help": "the same code on tiny budgets (smoke tests)"})
@@ -164,6 +167,8 @@ def validate(cfg: TrainConfig) -> None:
 
     if cfg.pixel_encoder not in PIXEL_ENCODERS:
         raise SystemExit(f"--pixel-encoder must be one of {', '.join(PIXEL_ENCODERS)}, got {cfg.pixel_encoder!r}")
+    if not 1 <= cfg.n_step <= 100:
+        raise SystemExit(f"--n-step must be in 1..100, got {cfg.n_step}")
     if not 1 <= cfg.action_repeat <= 100:
         raise SystemExit(f"--action-repeat must be in 1..100, got {cfg.action_repeat}")
     if cfg.critic_sensors and (cfg.algo not in FROZEN_ENCODER_ALGOS or cfg.encoder_lr > 0):
@@ -172,6 +177,8 @@ def validate(cfg: TrainConfig) -> None:
         raise SystemExit("--il-steering needs --algo dirl without --encoder-lr")
     if cfg.steps < 1 and cfg.episodes < 1:
         raise SystemExit("--steps or --episodes must be at least 1")
+    if not (math.isfinite(cfg.il_affordances) and cfg.il_affordances >= 0):
+        raise SystemExit(f"--il-affordances must be a finite number >= 0, got {cfg.il_affordances}")
     ou_means(cfg)
     ou_sigmas(cfg)
     anchor_dims(cfg)
@@ -290,7 +297,7 @@ def il_stage(cfg: TrainConfig, run: Path, bar: Bar):
         return net, ck.get("rounds", [])
     rounds = 0 if cfg.algo == "il" else cfg.dagger_rounds
     il_cfg = ILConfig(track=cfg.track, seed=cfg.seed, labels=cfg.il_labels, dagger_rounds=rounds,
-                      epochs=cfg.il_epochs, max_updates=cfg.il_max_updates, device=cfg.device, eval_steps=cfg.eval_steps, reward=cfg.reward)
+                      epochs=cfg.il_epochs, max_updates=cfg.il_max_updates, affordance_weight=cfg.il_affordances, device=cfg.device, eval_steps=cfg.eval_steps, reward=cfg.reward)
     res = run_dagger(il_cfg, run / "il", progress=bar)
     write_csv(run / "il" / "dagger.csv", res["rounds"])
     return res["net"], res["rounds"]
@@ -311,7 +318,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
                       noise_start=noise, noise_end=0.1 * noise, actor_lr=cfg.actor_lr, pixel_encoder=cfg.pixel_encoder,
                       eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale, il_anchor=cfg.il_anchor,
                       tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise, ou_mu=ou_means(cfg), ou_sigma=ou_sigmas(cfg),
-                      il_anchor_dims=anchor_dims(cfg), il_steering=cfg.il_steering,
+                      il_anchor_dims=anchor_dims(cfg), il_steering=cfg.il_steering, n_step=cfg.n_step,
                       action_repeat=cfg.action_repeat, critic_sensors=cfg.critic_sensors)
     if cfg.quick:
         # Episodes of 100 steps, so that some finish (and the learning curve has points) in 600.
