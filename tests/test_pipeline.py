@@ -277,3 +277,34 @@ def test_experiments_paper_quick_writes_every_plot_and_table(tmp_path, shared_tr
             assert (t, a) in algos
     assert ("g-track-1", "dirl-eq6") in algos and ("g-track-1", "dirl-eq6-limit50") in algos
     assert ("g-track-1", "dirl (best test)") in algos and ("g-track-1", "ddpg (best test)") in algos
+
+
+def test_experiments_dirl_config_splits_its_settings_and_refuses_what_the_experiment_sets(tmp_path):
+    from dirl.experiments import read_dirl_config
+
+    config = os.path.join(os.path.dirname(__file__), "..", "configs", "dirl-speed.toml")
+    shared, dirl_only = read_dirl_config(config)
+    assert shared["action_repeat"] == 4  # every run: the IL rows are measured in the same steps
+    assert dirl_only["critic_sensors"] and "action_repeat" not in dirl_only and "algo" not in dirl_only
+    for text, match in (('algo = "amddpg"\n', "sets algo"), ('reward = "eq6"\n', "set by the experiment"),
+                        ("no_such_option = 1\n", "unknown option"), ("action_repeat = 0\n", "--action-repeat")):
+        bad = tmp_path / "bad.toml"
+        bad.write_text(text)
+        with pytest.raises(SystemExit, match=match):
+            read_dirl_config(str(bad))
+
+
+def test_experiments_paper_quick_with_a_dirl_config(tmp_path):
+    config = os.path.join(os.path.dirname(__file__), "..", "configs", "dirl-speed.toml")
+    r = run_cli(["dirl.experiments", "paper", "--quick", "--out", str(tmp_path), "--no-progress",
+                 "--tracks", "dirl-speedway", "--algos", "dirl", "--dirl-config", config], timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    md = (tmp_path / "experiment.md").read_text()
+    assert "DIRL settings from" in md and "held for 4 control steps" in md
+    configs = {}
+    for run in (tmp_path / "runs").iterdir():
+        c = json.loads((run / "config.json").read_text())
+        configs[(c["algo"], c["reward"])] = c
+    assert set(configs) == {("dagger", "eq7"), ("dirl", "eq7"), ("dirl", "eq6"), ("dirl", "eq6-limit50")}
+    assert all(c["action_repeat"] == 4 for c in configs.values())
+    assert not configs[("dagger", "eq7")]["critic_sensors"] and configs[("dirl", "eq6")]["critic_sensors"]

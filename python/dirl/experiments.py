@@ -8,6 +8,10 @@ eq6 and eq6-limit50 on the first track; `--seeds N` repeats with seeds 0..N-1. O
 track and seed is trained and shared by IL, DIRL and AMDDPG; each RL run has 20,000 env steps
 unless `--steps` (about 90 minutes in all on 2 CPU cores). Writes `experiment.md` with the
 figures, the Table 7 analogue and, beside each of the paper's claims, what this run measured.
+`--dirl-config FILE` (e.g. configs/dirl-speed.toml) gives the DIRL runs `dirl.train` settings;
+of those, the ones that change what a step is or the shared IL stage (`SHARED_BY_ALL_RUNS`:
+action repeat, IL affordances) go to every run, so that IL, DDPG, AMDDPG and DIRL are measured
+in the same steps from the same IL stage.
 
 `il` trains, on each track (g-track-1 and the built-in tracks by default), DAgger (beta 1, then
 0.5, 0.25, ...) and behavioural cloning through the same loop with beta = 1 in every round: the
@@ -64,6 +68,23 @@ def first_lap_episodes(summary: dict) -> int | None:
 
 
 PAPER_ALGOS = ("ddpg", "amddpg", "dirl")
+SHARED_BY_ALL_RUNS = ("action_repeat", "il_affordances")
+"""Settings of `--dirl-config` that every run of the experiment gets (IL, DDPG, AMDDPG too)."""
+EXPERIMENT_OWNED = ("algo", "track", "seed", "reward", "steps", "out", "il_checkpoint", "quick", "progress", "eval_il")
+"""What the experiment sets for each run itself; `--dirl-config` may not."""
+
+
+def read_dirl_config(path: str) -> tuple[dict, dict]:
+    """`--dirl-config`: (settings for every run, settings for the DIRL runs only), checked now
+    (unknown names, bad values) rather than after the first IL stage."""
+    d = T.load_config_file(path)
+    if d.pop("algo", "dirl") != "dirl":
+        raise SystemExit(f"--dirl-config {path}: sets algo; its settings are for the dirl runs")
+    if owned := sorted(set(d) & set(EXPERIMENT_OWNED)):
+        raise SystemExit(f"--dirl-config {path}: {', '.join(owned)} are set by the experiment for each run")
+    T.validate(T.apply(T.TrainConfig(algo="dirl"), d))
+    shared = {k: d.pop(k) for k in SHARED_BY_ALL_RUNS if k in d}
+    return shared, d
 PAPER_STEPS = 20_000
 """RL env steps a run in `paper` unless `--steps`: sized so that its eleven RL runs fit the
 2-hour aim on 2 CPU cores (DDPG from pixels learns at ~25 env steps/s there; docs/learning.md
@@ -71,13 +92,15 @@ has the timings). `dirl.train` alone defaults to 40,000."""
 
 
 def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int | None, progress: bool,
-              il_from: str = "", algos: tuple[str, ...] = PAPER_ALGOS) -> Path:
+              il_from: str = "", algos: tuple[str, ...] = PAPER_ALGOS, dirl_config: str = "") -> Path:
+    shared, dirl_only = read_dirl_config(dirl_config) if dirl_config else ({}, {})
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results: dict = {}
     for seed in range(seeds):
         for ti, track in enumerate(tracks):
-            base = dict(track=track, seed=seed, quick=quick, out=str(out / "runs"), progress=progress, reward="eq7")
+            base = dict(track=track, seed=seed, quick=quick, out=str(out / "runs"), progress=progress, reward="eq7",
+                        **shared)
             if steps:
                 base["steps"] = steps
             reuse = Path(il_from) / f"{track_label(track)}__dagger__{seed}" / "il.pt" if il_from else None
@@ -92,12 +115,22 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
             results[(seed, track, "il", "eq7")] = il
             for algo, reward in jobs:
                 cfg = {**base, "algo": algo, "reward": reward, "il_checkpoint": il_ck if algo != "ddpg" else "",
-                       "eval_il": False}
+                       "eval_il": False, **(dirl_only if algo == "dirl" else {})}
                 if quick:
                     cfg |= {k: v for k, v in T.QUICK.items() if k != "steps" or not steps}
                 results[(seed, track, algo, reward)] = T.run(T.apply(T.TrainConfig(), cfg))
     wall = time.perf_counter() - t0
-    return write_experiment_report(out, tracks, seeds, results, wall)
+    notes = []
+    if dirl_config:
+        notes.append(f"DIRL settings from `{dirl_config}`: " + ", ".join(f"{k} = {v}" for k, v in dirl_only.items())
+                     + (f"; for every run: {', '.join(f'{k} = {v}' for k, v in shared.items())}" if shared else "") + ".")
+    if shared.get("action_repeat", 1) > 1:
+        notes.append(f"A step is one action held for {shared['action_repeat']} control steps of 20 ms "
+                     "(its reward their sum); every step count and return here counts actions.")
+    if shared.get("il_affordances") and il_from:
+        notes.append(f"IL stages reused from `{il_from}` where they exist were trained as they were there "
+                     "(`il_affordances` applies only to IL stages trained here).")
+    return write_experiment_report(out, tracks, seeds, results, wall, notes)
 
 
 def _eval_row(summary: dict, policy: str) -> dict:
@@ -107,7 +140,8 @@ def _eval_row(summary: dict, policy: str) -> dict:
     return {}
 
 
-def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: dict, wall: float) -> Path:
+def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: dict, wall: float,
+                            notes: list[str] = ()) -> Path:
     rows, curves, r300 = [], {}, {}
     lap_eps: dict = {}
     for (seed, track, algo, reward), s in results.items():
@@ -163,6 +197,7 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
             "track completed"]
     md = ["# The paper's experiments, measured in dirl", "",
           f"Tracks: {', '.join(track_label(t) for t in tracks)}; seeds: {seeds}; wall time {wall / 60:.1f} min.", "",
+          *[line for n in notes for line in (n, "")],
           "## Claims of the paper and what this run measured", "", table(claims, ["claim", "measured", "holds"]), "",
           "## Test episodes (Table 7 analogue)", "", table(rows, cols), "", "## Figures", ""]
     md += [f"![{p.stem}]({p.name})" for p in plots]
@@ -314,6 +349,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--algos", default=",".join(PAPER_ALGOS), help="paper: the RL algorithms to run besides IL")
     p.add_argument("--il-from", default="", help="paper: reuse the IL stages of an `il` experiment folder "
                    "(<dir>/<track>__dagger__<seed>/il.pt) where they exist")
+    p.add_argument("--dirl-config", default="", help="paper: dirl.train settings (.toml/.yaml) for the DIRL runs; "
+                   "action_repeat and il_affordances go to every run")
     p.add_argument("--out", default="", help="output folder (default runs/experiments/paper__<timestamp>)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
     a = p.parse_args(argv)
@@ -333,7 +370,7 @@ def main(argv: list[str] | None = None) -> None:
         if unknown := [x for x in algos if x not in PAPER_ALGOS]:
             p.error(f"--algos: unknown {', '.join(unknown)}; expected some of {', '.join(PAPER_ALGOS)}")
         steps = a.steps or (None if a.quick else PAPER_STEPS)
-        path = run_paper(tracks, a.seeds, a.quick, out, steps, a.progress, a.il_from, algos)
+        path = run_paper(tracks, a.seeds, a.quick, out, steps, a.progress, a.il_from, algos, a.dirl_config)
     print(f"[dirl] experiment report: {path}")
 
 
