@@ -272,6 +272,7 @@ def test_the_shipped_dirl_speed_config_parses_and_validates():
     cfg = parse_args(["--config", str(path)])
     assert cfg.algo == "dirl" and cfg.action_repeat == 4 and cfg.critic_sensors
     assert anchor_dims(cfg) == (10.0, 0.1, 0.1) and ou_sigmas(cfg) == (0.1, 0.3, 0.3)
+    assert cfg.n_step == 3 and cfg.il_affordances == 1.0
 
 
 def test_action_repeat_and_n_step_are_checked():

@@ -172,16 +172,16 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
 
 
 def test_train_quick_with_the_shipped_dirl_speed_config(tmp_path):
-    """configs/dirl-speed.toml end to end: action repeat 4, the asymmetric critic, the
-    per-output anchor; the run says in its report what a step is."""
+    """configs/dirl-speed.toml end to end: IL affordances, n-step targets, action repeat 4, the
+    asymmetric critic, the per-output anchor; the run says in its report what a step is."""
     config = os.path.join(os.path.dirname(__file__), "..", "configs", "dirl-speed.toml")
-    r = run_cli(["dirl.train", "--quick", "--config", config, "--il-affordances", "1", "--out", str(tmp_path),
-                 "--no-progress"])
+    r = run_cli(["dirl.train", "--quick", "--config", config, "--out", str(tmp_path), "--no-progress"])
     assert r.returncode == 0, r.stderr[-3000:]
     (run,) = list(tmp_path.iterdir())
     assert "Action repeat 4" in (run / "report.md").read_text()
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["config"]["critic_sensors"] and summary["rl"]["env_steps"] >= 600
+    assert summary["config"]["critic_sensors"] and summary["config"]["n_step"] == 3
+    assert summary["rl"]["env_steps"] >= 600
     # The IL stage trained an affordance head on the labelled states' true sensors and kept both.
     from dirl.il import AFFORDANCES, load_il_checkpoint
     from dirl.storage import load_dataset
@@ -284,7 +284,8 @@ def test_experiments_dirl_config_splits_its_settings_and_refuses_what_the_experi
 
     config = os.path.join(os.path.dirname(__file__), "..", "configs", "dirl-speed.toml")
     shared, dirl_only = read_dirl_config(config)
-    assert shared["action_repeat"] == 4  # every run: the IL rows are measured in the same steps
+    # Every run: the IL rows are measured in the same steps, from the same (affordance-trained) IL stage.
+    assert shared == {"action_repeat": 4, "il_affordances": 1.0}
     assert dirl_only["critic_sensors"] and "action_repeat" not in dirl_only and "algo" not in dirl_only
     for text, match in (('algo = "amddpg"\n', "sets algo"), ('reward = "eq6"\n', "set by the experiment"),
                         ("no_such_option = 1\n", "unknown option"), ("action_repeat = 0\n", "--action-repeat")):
@@ -306,5 +307,6 @@ def test_experiments_paper_quick_with_a_dirl_config(tmp_path):
         c = json.loads((run / "config.json").read_text())
         configs[(c["algo"], c["reward"])] = c
     assert set(configs) == {("dagger", "eq7"), ("dirl", "eq7"), ("dirl", "eq6"), ("dirl", "eq6-limit50")}
-    assert all(c["action_repeat"] == 4 for c in configs.values())
+    assert all(c["action_repeat"] == 4 and c["il_affordances"] == 1.0 for c in configs.values())
     assert not configs[("dagger", "eq7")]["critic_sensors"] and configs[("dirl", "eq6")]["critic_sensors"]
+    assert configs[("dagger", "eq7")]["n_step"] == 1 and configs[("dirl", "eq7")]["n_step"] == 3

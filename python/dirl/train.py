@@ -290,6 +290,8 @@ def il_stage(cfg: TrainConfig, run: Path, bar: Bar):
     if cfg.il_checkpoint:
         net, ck = load_il_checkpoint(cfg.il_checkpoint)
         bar.log(f"[il] reusing {cfg.il_checkpoint}")
+        if cfg.il_affordances and net.affordance is None:
+            bar.log("[il] note: --il-affordances applies to an IL stage trained here; the reused one has no affordance head")
         return net, ck.get("rounds", [])
     if (run / "il" / "il.pt").is_file():
         net, ck = load_il_checkpoint(run / "il" / "il.pt")
