@@ -12,16 +12,13 @@ which actions go with which states (tiny exploration) gives gradients of one sig
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
 import dirl
-from dirl.ddpg import DDPGConfig, Learner
-from dirl.il import load_il_checkpoint
-from dirl.storage import load_checkpoint
+from dirl.train import load_run_learner
 
 
 def main() -> None:
@@ -30,17 +27,11 @@ def main() -> None:
     p.add_argument("--checkpoint", type=Path, default=None, help="default <run>/rl/latest.pt")
     p.add_argument("--steps", type=int, default=300, help="actions of the drive")
     args = p.parse_args()
-    cfg = json.loads((args.run / "config.json").read_text())
-    if cfg["algo"] != "dirl":
-        raise SystemExit(f"{args.run}: algo {cfg['algo']}; this reads dirl runs (their IL policy drives)")
-    il, _ = load_il_checkpoint(cfg["il_checkpoint"] or args.run / "il" / "il.pt")
-    dcfg = DDPGConfig(algo="dirl", critic_sensors=cfg.get("critic_sensors", False), il_anchor=cfg["il_anchor"],
-                      twin_q=cfg.get("twin_q", False), action_repeat=cfg.get("action_repeat", 1),
-                      il_steering=cfg.get("il_steering", False))
-    learner = Learner(dcfg, il, torch.device("cpu"))
-    learner.load_state_dict_all(load_checkpoint(args.checkpoint or args.run / "rl" / "latest.pt")["learner"])
+    learner, il, cfg = load_run_learner(args.run, args.checkpoint)
+    if cfg.algo != "dirl":
+        raise SystemExit(f"{args.run}: algo {cfg.algo}; this reads dirl runs (their IL policy drives)")
     agent = learner.agents[0]
-    env = dirl.VecEnv(cfg["track"], num_envs=1, seed=0, reward=cfg["reward"], action_repeat=dcfg.action_repeat,
+    env = dirl.VecEnv(cfg.track, num_envs=1, seed=0, reward=cfg.reward, action_repeat=cfg.action_repeat,
                       max_steps=10**6)
     obs, _ = env.reset(seed=0)
     i_v, i_d1 = env.sensor_names.index("speedX"), env.sensor_names.index("d1")
@@ -57,7 +48,7 @@ def main() -> None:
         if term[0]:
             break
     r = np.array(rows)
-    print(f"{args.run.name} ({cfg['reward']}), {len(r)} states of the IL policy's drive")
+    print(f"{args.run.name} ({cfg.reward}), {len(r)} states of the IL policy's drive")
     print("| zone | states | km/h | Q | dQ/dsteer | dQ/dthrottle | dQ/dbrake | share dQ/dthrottle < 0 | actor throttle | actor brake |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for name, m in (("curve (d1 <= 10)", r[:, 1] <= 10), ("approach (10-50)", (r[:, 1] > 10) & (r[:, 1] <= 50)),

@@ -16,6 +16,7 @@ import numpy as np
 
 import dirl
 from dirl.il import curve_stats
+from dirl.yardstick import eq7_driver_actions
 
 
 def drive(track: str, steps: int, curve_speed: float | None, decel: float, expert_speed: float) -> dict:
@@ -26,13 +27,10 @@ def drive(track: str, steps: int, curve_speed: float | None, decel: float, exper
     rewards, traj = [], []
     failed = False
     for _ in range(steps):
-        s = obs["sensors"][0]
-        a = env.expert_actions()
-        if curve_speed is not None:
-            v, d1 = s[i_v], s[i_d1]
-            target = curve_speed if d1 <= 10 else np.sqrt((curve_speed / 3.6) ** 2 + 2 * decel * (d1 - 10)) * 3.6
-            a[0, 1] = 1.0 if v < target - 1 else max(0.0, 0.3 - 0.1 * (v - target))
-            a[0, 2] = 0.0 if v < target + 1 else min(1.0, 0.1 * (v - target))
+        if curve_speed is None:
+            a = env.expert_actions()
+        else:
+            a = eq7_driver_actions(env, obs["sensors"], curve_speed, decel)
         obs, r, term, _, _ = env.step(a)
         s = obs["sensors"][0]
         rewards.append(float(r[0]))

@@ -48,6 +48,7 @@ def main() -> None:
     s = np.concatenate(sensors)
     order = rng.permutation(len(x))
     train, test = order[: len(x) * 3 // 4], order[len(x) * 3 // 4:]
+
     def report(name: str, pred: np.ndarray, y: np.ndarray, what: str) -> None:
         err = pred - y
         r2 = 1 - (err**2).sum() / ((y - y.mean()) ** 2).sum()

@@ -12,7 +12,6 @@ the action starts) the actions spent there, the return earned there and the mean
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Callable
 
@@ -20,16 +19,15 @@ import numpy as np
 import torch
 
 import dirl
-from dirl.ddpg import DDPGConfig, Learner
-from dirl.il import load_il_checkpoint
-from dirl.storage import load_checkpoint
+from dirl.train import TrainConfig, load_run_learner
+from dirl.yardstick import eq7_driver_actions
 
 ZONES = {"straight": lambda d1: d1 > 50, "approach": lambda d1: (d1 > 10) & (d1 <= 50), "curve": lambda d1: d1 <= 10}
 
 
-def drive(cfg: dict, act: Callable[[dict, dirl.VecEnv], np.ndarray], steps: int) -> dict:
-    env = dirl.VecEnv(cfg["track"], num_envs=1, seed=0, reward=cfg["reward"], max_steps=10**6, image=True,
-                      action_repeat=cfg.get("action_repeat", 1))
+def drive(cfg: TrainConfig, act: Callable[[dict, dirl.VecEnv], np.ndarray], steps: int) -> dict:
+    env = dirl.VecEnv(cfg.track, num_envs=1, seed=0, reward=cfg.reward, max_steps=10**6, image=True,
+                      action_repeat=cfg.action_repeat)
     obs, _ = env.reset(seed=0)
     i_v, i_d1 = env.sensor_names.index("speedX"), env.sensor_names.index("d1")
     rows = []
@@ -49,40 +47,22 @@ def drive(cfg: dict, act: Callable[[dict, dirl.VecEnv], np.ndarray], steps: int)
     return out
 
 
-def reference(curve_speed: float = 50.0, decel: float = 8.0) -> Callable[[dict, dirl.VecEnv], np.ndarray]:
-    def act(obs: dict, env: dirl.VecEnv) -> np.ndarray:
-        names = env.sensor_names
-        v, d1 = obs["sensors"][0, names.index("speedX")], obs["sensors"][0, names.index("d1")]
-        a = env.expert_actions()
-        target = curve_speed if d1 <= 10 else np.sqrt((curve_speed / 3.6) ** 2 + 2 * decel * (d1 - 10)) * 3.6
-        a[0, 1] = 1.0 if v < target - 1 else max(0.0, 0.3 - 0.1 * (v - target))
-        a[0, 2] = 0.0 if v < target + 1 else min(1.0, 0.1 * (v - target))
-        return a
-    return act
-
-
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run", type=Path)
     p.add_argument("--checkpoint", type=Path, default=None, help="default <run>/rl/latest.pt")
     p.add_argument("--steps", type=int, default=300, help="actions of each drive")
     args = p.parse_args()
-    cfg = json.loads((args.run / "config.json").read_text())
-    if cfg["algo"] != "dirl":
-        raise SystemExit(f"{args.run}: algo {cfg['algo']}; this reads dirl runs")
-    il, _ = load_il_checkpoint(cfg["il_checkpoint"] or args.run / "il" / "il.pt")
-    dcfg = DDPGConfig(algo="dirl", critic_sensors=cfg.get("critic_sensors", False), il_anchor=cfg["il_anchor"],
-                      twin_q=cfg.get("twin_q", False), action_repeat=cfg.get("action_repeat", 1),
-                      il_steering=cfg.get("il_steering", False))
-    learner = Learner(dcfg, il, torch.device("cpu"))
-    learner.load_state_dict_all(load_checkpoint(args.checkpoint or args.run / "rl" / "latest.pt")["learner"])
+    learner, il, cfg = load_run_learner(args.run, args.checkpoint)
+    if cfg.algo != "dirl":
+        raise SystemExit(f"{args.run}: algo {cfg.algo}; this reads dirl runs")
     run_policy = learner.policy()
     policies = {
         "IL": lambda obs, env: il(torch.from_numpy(obs["image"])).detach().numpy(),
         "DIRL": lambda obs, env: run_policy(obs),
-        "eq7 reference": reference(),
+        "eq7 reference": lambda obs, env: eq7_driver_actions(env, obs["sensors"]),
     }
-    print(f"{args.run.name} ({cfg['reward']}, action repeat {dcfg.action_repeat}), first {args.steps} actions")
+    print(f"{args.run.name} ({cfg.reward}, action repeat {cfg.action_repeat}), first {args.steps} actions")
     print(f"{'policy':14s} {'return':>9s}  " + "  ".join(f"{z + ' (actions, return, km/h)':>36s}" for z in ZONES))
     for name, act in policies.items():
         with torch.no_grad():

@@ -152,6 +152,25 @@ def test_a_test_drive_with_action_repeat_counts_actions_and_times_the_drive_in_2
     assert four["return_50"] == pytest.approx(one["return_200"], rel=0.03)
 
 
+def test_the_eq7_yardstick_driver_holds_eq7s_curve_speed():
+    """The hand-written eq7 driver (dirl.yardstick) on dirl-speedway: no failure, ~50 km/h in
+    curves, much faster on straights; its planned speed at 50 m is the braking profile's."""
+    from dirl.yardstick import eq7_driver_actions, target_speed
+
+    assert target_speed(5.0) == 50.0 and target_speed(50.0) == pytest.approx(3.6 * np.sqrt((50 / 3.6) ** 2 + 640))
+    env = dirl.VecEnv("dirl-speedway", num_envs=2, seed=0, reward="eq7", max_steps=5000, image=False)
+    obs, _ = env.reset(seed=0)
+    i_v, i_d1 = env.sensor_names.index("speedX"), env.sensor_names.index("d1")
+    rows, failures = [], 0
+    for _ in range(2000):
+        obs, _, term, _, _ = env.step(eq7_driver_actions(env, obs["sensors"]))
+        rows.append(obs["sensors"][:, [i_v, i_d1]].copy())
+        failures += int(term.sum())
+    v, d1 = np.concatenate(rows).T
+    assert failures == 0
+    assert abs(v[d1 <= 10].mean() - 50.0) < 8.0 and v[d1 > 50].mean() > 90.0
+
+
 def test_train_quick_writes_a_complete_run_folder(tmp_path):
     r = run_cli(["dirl.train", "--quick", "--out", str(tmp_path), "--no-progress"])
     assert r.returncode == 0, r.stderr[-3000:]
@@ -192,6 +211,15 @@ def test_train_quick_with_the_shipped_dirl_speed_config(tmp_path):
     assert arrays["affordances"].shape == (len(arrays["actions"]), len(AFFORDANCES))
     speeds = arrays["affordances"][:, list(AFFORDANCES).index("speedX")]
     assert speeds.max() > 0.2  # the cars drove: over 20 km/h, labelled as speedX x 0.01
+    # The analysis scripts' loader rebuilds the run's learner with its options and final weights.
+    from dirl.storage import load_checkpoint
+    from dirl.train import load_run_learner
+
+    learner, il_net, cfg = load_run_learner(run)
+    assert cfg.n_step == 3 and learner.cfg.n_step == 3 and learner.cfg.critic_sensors
+    assert il_net.affordance is not None
+    saved = load_checkpoint(run / "rl" / "latest.pt")["learner"]["agent0"]["module"]
+    assert all(torch.equal(v, saved[k]) for k, v in learner.agents[0].state_dict().items())
 
 
 def test_train_help_documents_every_option():

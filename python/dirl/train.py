@@ -305,15 +305,12 @@ def il_stage(cfg: TrainConfig, run: Path, bar: Bar):
     return res["net"], res["rounds"]
 
 
-def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
-    import dirl
-    from dirl.ddpg import DDPGConfig, train_ddpg
-    from dirl.report import write_csv
-    from dirl.storage import load_generation, save_checkpoint, save_generation
+def ddpg_config(cfg: TrainConfig):
+    """The RL stage's `DDPGConfig` for a run's options."""
+    from dirl.ddpg import DDPGConfig
 
-    algo = cfg.algo
     noise = exploration_noise(cfg)
-    dcfg = DDPGConfig(algo=algo, track=cfg.track, reward=cfg.reward, seed=cfg.seed, device=cfg.device,
+    dcfg = DDPGConfig(algo=cfg.algo, track=cfg.track, reward=cfg.reward, seed=cfg.seed, device=cfg.device,
                       num_envs=cfg.num_envs, total_steps=cfg.steps if cfg.steps > 0 else 10**12,
                       episodes=cfg.episodes, critic_warmup_steps=cfg.critic_warmup, encoder_lr=cfg.encoder_lr,
                       threaded=cfg.threaded, noise_decay_steps=max(1, cfg.steps),
@@ -325,6 +322,35 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     if cfg.quick:
         # Episodes of 100 steps, so that some finish (and the learning curve has points) in 600.
         dcfg = dataclasses.replace(dcfg, warmup_steps=100, buffer_size=5000, max_episode_steps=100)
+    return dcfg
+
+
+def load_run_learner(run: Path, checkpoint: Path | None = None):
+    """A finished (or checkpointed) run's learner with the weights of `checkpoint` (default
+    `<run>/rl/latest.pt`), its IL net and its options, on the CPU: for the analysis scripts."""
+    import torch
+
+    from dirl.ddpg import Learner
+    from dirl.il import load_il_checkpoint
+    from dirl.storage import load_checkpoint
+
+    saved = json.loads((run / "config.json").read_text())
+    saved.setdefault("pixel_encoder", "separate")  # as --resume: runs from before the option
+    cfg = apply(TrainConfig(), saved)
+    il_net, _ = load_il_checkpoint(cfg.il_checkpoint or run / "il" / "il.pt")
+    learner = Learner(dataclasses.replace(ddpg_config(cfg), device="cpu"), il_net, torch.device("cpu"))
+    learner.load_state_dict_all(load_checkpoint(checkpoint or run / "rl" / "latest.pt")["learner"])
+    return learner, il_net, cfg
+
+
+def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
+    import dirl
+    from dirl.ddpg import train_ddpg
+    from dirl.report import write_csv
+    from dirl.storage import load_generation, save_checkpoint, save_generation
+
+    algo = cfg.algo
+    dcfg = ddpg_config(cfg)
     rl = run / "rl"
     rl.mkdir(parents=True, exist_ok=True)
     resume = None

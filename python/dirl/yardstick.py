@@ -1,0 +1,36 @@
+"""A hand-written eq7 driver, the yardstick for the learned policies: the expert's steering,
+full throttle where eq7 pays for speed, braking to eq7's curve speed on a planned profile.
+
+The speed target at distance d1 (m) to the next curve is the speed from which braking at
+`decel` m/s^2 reaches `curve_speed` km/h where the curve starts (d1 = 10 m, eq7's curve
+threshold): `v = sqrt((curve_speed / 3.6)^2 + 2 decel (d1 - 10)) * 3.6`, and `curve_speed` in
+the curve. The throttle is full more than 1 km/h below the target and eases off above it; the
+brake grows with the excess above target + 1 km/h. It reads the true state, so it is a measure
+of what eq7 pays, not a vision policy (`scripts/eq7_reference.py`, `scripts/reward_zones.py`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+import dirl
+
+
+def target_speed(d1: float, curve_speed: float = 50.0, decel: float = 8.0) -> float:
+    """The planned speed (km/h) at `d1` m before the next curve (see the module doc)."""
+    if d1 <= 10:
+        return curve_speed
+    return float(np.sqrt((curve_speed / 3.6) ** 2 + 2 * decel * (d1 - 10)) * 3.6)
+
+
+def eq7_driver_actions(env: dirl.VecEnv, sensors: np.ndarray, curve_speed: float = 50.0,
+                       decel: float = 8.0) -> np.ndarray:
+    """(N, 3) actions for the cars of `env` whose sensors are `sensors` (N, S): the expert's
+    steering with the planned throttle and brake."""
+    names = env.sensor_names
+    v, d1 = sensors[:, names.index("speedX")], sensors[:, names.index("d1")]
+    a = env.expert_actions()
+    for i in range(len(a)):
+        target = target_speed(float(d1[i]), curve_speed, decel)
+        a[i, 1] = 1.0 if v[i] < target - 1 else max(0.0, 0.3 - 0.1 * (v[i] - target))
+        a[i, 2] = 0.0 if v[i] < target + 1 else min(1.0, 0.1 * (v[i] - target))
+    return a
