@@ -41,7 +41,7 @@ def _quiet(stage: str, stats: dict) -> None:
 
 
 #: What the affordance head predicts: sensor -> (cap, scale); target = clip(s, -cap, cap) * scale,
-#: each about in [-1, 2]. d1 is capped at 100 m: eq7 treats every d1 beyond 50 m alike.
+#: each of order 1 (d1 in [0, 2]; speed 1.5 at 150 km/h). d1 is capped at 100 m: eq7 treats every d1 beyond 50 m alike.
 AFFORDANCES: dict[str, tuple[float, float]] = {
     "speedX": (300.0, 0.01), "trackPos": (2.0, 1.0), "angle": (math.pi, 1.0), "d1": (100.0, 0.02),
 }
