@@ -342,41 +342,33 @@ def test_the_il_anchor_weighs_each_action_dimension_as_configured():
     assert (end[1:] > 0.5 * start[1:]).all(), (start, end)
 
 
-def test_terminations_do_not_bootstrap_truncations_do():
-    """With Q' = 10 everywhere and reward 1, the critic learns 1 for terminated transitions and
-    1 + gamma * 10 for the others (truncations bootstrap: the ring marks them not terminated)."""
-    results = {}
-    for term in (1.0, 0.0):
-        torch.manual_seed(0)
-        agent = ActorCritic(DDPGConfig(gamma=0.9, tau=0.0, critic_lr=3e-3), 50)
-        with torch.no_grad():
-            for p in agent.critic_target.parameters():
-                p.zero_()
-            agent.critic_target.net[-1].bias.fill_(10.0)
-        b = _batch(64)
-        b["rewards"] = torch.ones(64)
-        b["terminated"] = torch.full((64,), term)
-        for _ in range(400):
-            out = agent.update(b, train_actor=False)
-        results[term] = out["q"]
-    assert results[1.0] == pytest.approx(1.0, abs=0.1)
-    assert results[0.0] == pytest.approx(1.0 + 0.9 * 10.0, abs=0.3)
-
-
-def test_n_step_targets_bootstrap_with_gamma_to_the_n():
-    """Q' = 10, reward 1, gamma 0.9, n 3: the critic learns 1 + 0.9^3 * 10."""
+def _q_fitted_against_a_constant_target(terminated: float, n_step: int = 1) -> float:
+    """The mean Q a critic (gamma 0.9) reaches after 400 updates on one batch of reward 1 with
+    every target-critic value 10 and `terminated` on every transition."""
     torch.manual_seed(0)
-    agent = ActorCritic(DDPGConfig(gamma=0.9, tau=0.0, critic_lr=3e-3, n_step=3), 50)
+    agent = ActorCritic(DDPGConfig(gamma=0.9, tau=0.0, critic_lr=3e-3, n_step=n_step), 50)
     with torch.no_grad():
         for p in agent.critic_target.parameters():
             p.zero_()
         agent.critic_target.net[-1].bias.fill_(10.0)
     b = _batch(64)
     b["rewards"] = torch.ones(64)
-    b["terminated"] = torch.zeros(64)
+    b["terminated"] = torch.full((64,), terminated)
     for _ in range(400):
         out = agent.update(b, train_actor=False)
-    assert out["q"] == pytest.approx(1.0 + 0.9**3 * 10.0, abs=0.3)
+    return out["q"]
+
+
+def test_terminations_do_not_bootstrap_truncations_do():
+    """With Q' = 10 everywhere and reward 1, the critic learns 1 for terminated transitions and
+    1 + gamma * 10 for the others (truncations bootstrap: the ring marks them not terminated)."""
+    assert _q_fitted_against_a_constant_target(1.0) == pytest.approx(1.0, abs=0.1)
+    assert _q_fitted_against_a_constant_target(0.0) == pytest.approx(1.0 + 0.9 * 10.0, abs=0.3)
+
+
+def test_n_step_targets_bootstrap_with_gamma_to_the_n():
+    """Q' = 10, reward 1, gamma 0.9, n 3: the critic learns 1 + 0.9^3 * 10."""
+    assert _q_fitted_against_a_constant_target(0.0, n_step=3) == pytest.approx(1.0 + 0.9**3 * 10.0, abs=0.3)
 
 
 def _drive_accumulator(n: int, rewards: list[float], end: str):
