@@ -2,36 +2,44 @@
 
 The expert steers (its pure pursuit at `--expert-speed`); the speed is eq7's: full throttle on
 straights, braking at `--decel` m/s^2 so as to reach `--curve-speed` km/h where the next curve
-starts, that speed held in curves. Prints the eq7 return over the first 300, 1,200 and 3,000
-control steps (6, 24 and 60 s) from the start line, beside the expert's own. Also takes
-`--action-repeat k` to count the returns in actions of k control steps, as `dirl.train` does.
+starts, that speed held in curves (`dirl.yardstick`). Prints the eq7 return over the first 300,
+1,200 and 3,000 steps from the start line, beside the expert's own. `--action-repeat k` counts
+the returns in actions of k control steps, as `dirl.train` does. `--curve-speed` and `--decel`
+take comma-separated lists: one row per pair (the best plan of the family).
 
-    python scripts/eq7_reference.py --track ../shared/tracks/g-track-1.xml
+`--il <il.pt>` also drives that IL policy and the eq7 plan with the IL policy's steering in
+place of the expert's: the most a DIRL actor that keeps the IL steering (`configs/dirl-speed.toml`
+holds it 10x harder than the speed) can earn by the speed alone, against that IL policy.
+
+    python scripts/eq7_reference.py --track ../shared/tracks/g-track-1.xml --action-repeat 4 \\
+        --curve-speed 47,50 --decel 6,8 --il runs/<run>/il/il.pt
 """
 from __future__ import annotations
 
 import argparse
+from typing import Callable
 
 import numpy as np
+import torch
 
 import dirl
-from dirl.il import curve_stats
+from dirl.il import curve_stats, load_il_checkpoint
 from dirl.yardstick import eq7_driver_actions
 
+Act = Callable[[dict, dirl.VecEnv], np.ndarray]
 
-def drive(track: str, steps: int, curve_speed: float | None, decel: float, expert_speed: float) -> dict:
-    env = dirl.VecEnv(track, num_envs=1, seed=0, reward="eq7", max_steps=steps + 1, image=False, expert_speed=expert_speed)
+
+def drive(track: str, steps: int, act: Act, expert_speed: float, action_repeat: int, image: bool) -> dict:
+    """`steps` actions from the start line; the eq7 reward of each and the curve statistics."""
+    env = dirl.VecEnv(track, num_envs=1, seed=0, reward="eq7", max_steps=(steps + 1) * action_repeat, image=image,
+                      expert_speed=expert_speed, action_repeat=action_repeat)
     obs, _ = env.reset(seed=0)
     names = env.sensor_names
     i_v, i_d1, i_pos = names.index("speedX"), names.index("d1"), names.index("trackPos")
     rewards, traj = [], []
     failed = False
     for _ in range(steps):
-        if curve_speed is None:
-            a = env.expert_actions()
-        else:
-            a = eq7_driver_actions(env, obs["sensors"], curve_speed, decel)
-        obs, r, term, _, _ = env.step(a)
+        obs, r, term, _, _ = env.step(act(obs, env))
         s = obs["sensors"][0]
         rewards.append(float(r[0]))
         traj.append((0.0, 0.0, s[i_v], s[i_pos], s[i_d1]))
@@ -41,21 +49,44 @@ def drive(track: str, steps: int, curve_speed: float | None, decel: float, exper
     return {"rewards": np.array(rewards), "failed": failed, **curve_stats(np.array(traj, np.float32))}
 
 
+def floats(text: str) -> list[float]:
+    return [float(x) for x in text.split(",")]
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--track", default=dirl.DEFAULT_TRACK)
-    p.add_argument("--curve-speed", type=float, default=50.0, help="km/h held in curves (eq7's alpha: 50)")
-    p.add_argument("--decel", type=float, default=8.0, help="planned braking, m/s^2")
+    p.add_argument("--curve-speed", type=floats, default=[50.0], help="km/h held in curves (eq7's alpha: 50); a list: a grid")
+    p.add_argument("--decel", type=floats, default=[8.0], help="planned braking, m/s^2; a list: a grid")
     p.add_argument("--expert-speed", type=float, default=0.7, help="the steering expert's speed scale")
     p.add_argument("--action-repeat", type=int, default=1)
+    p.add_argument("--il", default="", help="an IL checkpoint: also drive it, and the plan with its steering")
     args = p.parse_args()
-    k = args.action_repeat
     horizons = (300, 1200, 3000)
-    for name, cs in (("eq7 driver", args.curve_speed), (f"expert at {args.expert_speed}", None)):
-        r = drive(args.track, 3000 * k, cs, args.decel, args.expert_speed)
-        sums = ", ".join(f"{h} steps {r['rewards'][: h * k].sum():,.0f}" for h in horizons)
+    steps = max(horizons)
+    il = load_il_checkpoint(args.il)[0] if args.il else None
+
+    def il_actions(obs: dict, env: dirl.VecEnv) -> np.ndarray:
+        return il(torch.from_numpy(obs["image"])).numpy()
+
+    def plan(cs: float, dec: float, il_steering: bool) -> Act:
+        return lambda obs, env: eq7_driver_actions(env, obs["sensors"], cs, dec,
+                                                   steering=il_actions(obs, env)[:, 0] if il_steering else None)
+
+    rows: list[tuple[str, Act]] = [(f"expert at {args.expert_speed}", lambda obs, env: env.expert_actions())]
+    if il is not None:
+        rows.append(("IL", il_actions))
+    for cs in args.curve_speed:
+        for dec in args.decel:
+            rows.append((f"eq7 plan {cs:g} km/h, {dec:g} m/s^2", plan(cs, dec, False)))
+            if il is not None:
+                rows.append(("  the same, IL steering", plan(cs, dec, True)))
+    for name, act in rows:
+        with torch.no_grad():
+            r = drive(args.track, steps, act, args.expert_speed, args.action_repeat, image=il is not None)
+        sums = ", ".join(f"{h} steps {r['rewards'][:h].sum():,.0f}" for h in horizons)
         print(f"{name}: {sums}; curves {r['speed_curves_kmh']:.1f} km/h, straights {r['speed_straights_kmh']:.1f} km/h, "
-              f"abs(trackPos) in curves {r['abs_trackpos_curves']:.3f}{'; FAILED' if r['failed'] else ''}")
+              f"abs(trackPos) in curves {r['abs_trackpos_curves']:.3f}{'; FAILED' if r['failed'] else ''}", flush=True)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 Drives, from the start line and with the run's reward and action repeat, the run's IL policy,
 its final DIRL actor (`<run>/rl/latest.pt`, or `--checkpoint`) and eq7's reference driver
 (`scripts/eq7_reference.py`'s plan: the expert's steering, full throttle on straights, braking
-at 8 m/s^2 to reach 50 km/h where the next curve starts), each for `--steps` actions, and
+at 8 m/s^2 to reach 50 km/h where the next curve starts), the same with the IL policy's
+steering (what the speed alone can earn a DIRL actor that keeps it), each for `--steps` actions, and
 prints per zone (straight: d1 > 50 m; approach: 10 < d1 <= 50 m; curve: d1 <= 10 m, d1 as
 the action starts) the actions spent there, the return earned there and the mean speed.
 
@@ -57,10 +58,15 @@ def main() -> None:
     if cfg.algo != "dirl":
         raise SystemExit(f"{args.run}: algo {cfg.algo}; this reads dirl runs")
     run_policy = learner.policy()
+
+    def il_steering(obs: dict) -> np.ndarray:
+        return il(torch.from_numpy(obs["image"])).numpy()[:, 0]
+
     policies = {
         "IL": lambda obs, env: il(torch.from_numpy(obs["image"])).detach().numpy(),
         "DIRL": lambda obs, env: run_policy(obs),
         "eq7 reference": lambda obs, env: eq7_driver_actions(env, obs["sensors"]),
+        "  IL steering": lambda obs, env: eq7_driver_actions(env, obs["sensors"], steering=il_steering(obs)),
     }
     print(f"{args.run.name} ({cfg.reward}, action repeat {cfg.action_repeat}), first {args.steps} actions")
     print(f"{'policy':14s} {'return':>9s}  " + "  ".join(f"{z + ' (actions, return, km/h)':>36s}" for z in ZONES))

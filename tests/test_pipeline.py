@@ -169,6 +169,13 @@ def test_the_eq7_yardstick_driver_holds_eq7s_curve_speed():
     v, d1 = np.concatenate(rows).T
     assert failures == 0
     assert abs(v[d1 <= 10].mean() - 50.0) < 8.0 and v[d1 > 50].mean() > 90.0
+    # Another steering (a policy's) replaces the expert's alone; a curve speed per car plans each.
+    own = eq7_driver_actions(env, obs["sensors"])
+    given = eq7_driver_actions(env, obs["sensors"], steering=np.array([0.25, -0.5], np.float32))
+    assert given[:, 0].tolist() == [0.25, -0.5] and np.array_equal(given[:, 1:], own[:, 1:])
+    per_car = eq7_driver_actions(env, obs["sensors"], curve_speed=np.array([50.0, 20.0]))
+    assert np.array_equal(per_car[0], own[0])
+    assert np.array_equal(per_car[1], eq7_driver_actions(env, obs["sensors"], curve_speed=20.0)[1])
 
 
 def test_train_quick_writes_a_complete_run_folder(tmp_path):

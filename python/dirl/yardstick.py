@@ -7,6 +7,8 @@ threshold): `v = sqrt((curve_speed / 3.6)^2 + 2 decel (d1 - 10)) * 3.6`, and `cu
 the curve. The throttle is full more than 1 km/h below the target and eases off above it; the
 brake grows with the excess above target + 1 km/h. It reads the true state, so it is a measure
 of what eq7 pays, not a vision policy (`scripts/eq7_reference.py`, `scripts/reward_zones.py`).
+With `steering` from a policy (an IL net's, say) it measures what that policy's steering allows:
+the return a DIRL actor that keeps the IL steering and learns only the speed could reach.
 """
 from __future__ import annotations
 
@@ -22,15 +24,19 @@ def target_speed(d1: float, curve_speed: float = 50.0, decel: float = 8.0) -> fl
     return float(np.sqrt((curve_speed / 3.6) ** 2 + 2 * decel * (d1 - 10)) * 3.6)
 
 
-def eq7_driver_actions(env: dirl.VecEnv, sensors: np.ndarray, curve_speed: float = 50.0,
-                       decel: float = 8.0) -> np.ndarray:
+def eq7_driver_actions(env: dirl.VecEnv, sensors: np.ndarray, curve_speed: float | np.ndarray = 50.0,
+                       decel: float = 8.0, steering: np.ndarray | None = None) -> np.ndarray:
     """(N, 3) actions for the cars of `env` whose sensors are `sensors` (N, S): the expert's
-    steering with the planned throttle and brake."""
+    steering (or `steering`, (N,), when given) with the planned throttle and brake;
+    `curve_speed` is one for all cars or one per car, (N,)."""
     names = env.sensor_names
     v, d1 = sensors[:, names.index("speedX")], sensors[:, names.index("d1")]
     a = env.expert_actions()
+    if steering is not None:
+        a[:, 0] = steering
+    curve_speeds = np.broadcast_to(np.asarray(curve_speed, np.float64), (len(a),))
     for i in range(len(a)):
-        target = target_speed(float(d1[i]), curve_speed, decel)
+        target = target_speed(float(d1[i]), float(curve_speeds[i]), decel)
         a[i, 1] = 1.0 if v[i] < target - 1 else max(0.0, 0.3 - 0.1 * (v[i] - target))
         a[i, 2] = 0.0 if v[i] < target + 1 else min(1.0, 0.1 * (v[i] - target))
     return a
