@@ -119,6 +119,41 @@ def test_il_affordances_option_is_checked():
             parse_args(["--il-affordances", bad])
 
 
+def test_il_slow_share_option_is_checked():
+    from dirl.train import parse_args
+
+    assert parse_args(["--il-slow-share", "0.5"]).il_slow_share == 0.5
+    for bad in ("-0.1", "1.5", "nan"):
+        with pytest.raises(SystemExit, match="--il-slow-share"):
+            parse_args(["--il-slow-share", bad])
+
+
+def test_slower_curves_show_the_il_data_slower_states_with_the_experts_labels():
+    """`slow_share` 1 with curve speeds 35-40 km/h: the collected curve states are slower than
+    the expert's and the labels there still ask for the expert's (higher) speed; with
+    `slow_share` 0 the data are exactly those of a collection without the option."""
+    from dirl.il import CURVE_D1, ILConfig, collect, make_collect_env
+
+    cfg = ILConfig(track="dirl-speedway", image_size=(32, 32))
+
+    def run(**slow):
+        env = make_collect_env(cfg, 0)
+        env.reset(seed=0)
+        _, acts, affs, stats = collect(env, 2400, 1.0, None, torch.device("cpu"), np.random.default_rng(0), **slow)
+        speed, d1 = affs[:, 0] * 100, affs[:, 3] * 50  # AFFORDANCES' scales
+        return acts, speed, d1 <= CURVE_D1, stats
+
+    acts0, v0, c0, stats0 = run()
+    acts_off, v_off, _, _ = run(slow_share=0.0)
+    acts1, v1, c1, stats1 = run(slow_share=1.0, slow_curve_speeds=(35.0, 40.0))
+    assert np.array_equal(acts0, acts_off) and np.array_equal(v0, v_off)
+    assert stats0["slow_share"] == 0.0 and stats1["slow_share"] == 1.0
+    assert c0.sum() > 100 and c1.sum() > 100
+    assert v1[c1].mean() < v0[c0].mean() - 10
+    # Slower than it would be, the expert asks for more throttle in the curves.
+    assert acts1[c1, 1].mean() > acts0[c0, 1].mean() + 0.1
+
+
 def test_ou_noise_statistics_match_its_parameters():
     rng = np.random.default_rng(0)
     cfg = DDPGConfig()

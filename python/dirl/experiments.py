@@ -10,7 +10,7 @@ unless `--steps` (about 90 minutes in all on 2 CPU cores). Writes `experiment.md
 figures, the Table 7 analogue and, beside each of the paper's claims, what this run measured.
 `--dirl-config FILE` (e.g. configs/dirl-speed.toml) gives the DIRL runs `dirl.train` settings;
 of those, the ones that change what a step is or the shared IL stage (`SHARED_BY_ALL_RUNS`:
-action repeat, IL affordances) go to every run, so that IL, DDPG, AMDDPG and DIRL are measured
+action repeat, the IL stage's affordances and slower episodes) go to every run, so that IL, DDPG, AMDDPG and DIRL are measured
 in the same steps from the same IL stage.
 
 `il` trains, on each track (g-track-1 and the built-in tracks by default), DAgger (beta 1, then
@@ -68,7 +68,7 @@ def first_lap_episodes(summary: dict) -> int | None:
 
 
 PAPER_ALGOS = ("ddpg", "amddpg", "dirl")
-SHARED_BY_ALL_RUNS = ("action_repeat", "il_affordances")
+SHARED_BY_ALL_RUNS = ("action_repeat", "il_affordances", "il_slow_share")
 """Settings of `--dirl-config` that every run of the experiment gets (IL, DDPG, AMDDPG too)."""
 EXPERIMENT_OWNED = ("algo", "track", "seed", "reward", "steps", "out", "il_checkpoint", "quick", "progress", "eval_il")
 """What the experiment sets for each run itself; `--dirl-config` may not."""
@@ -127,9 +127,9 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
     if shared.get("action_repeat", 1) > 1:
         notes.append(f"A step is one action held for {shared['action_repeat']} control steps of 20 ms "
                      "(its reward their sum); every step count and return here counts actions.")
-    if shared.get("il_affordances") and il_from:
+    if (il_settings := [k for k in ("il_affordances", "il_slow_share") if shared.get(k)]) and il_from:
         notes.append(f"IL stages reused from `{il_from}` where they exist were trained as they were there "
-                     "(`il_affordances` applies only to IL stages trained here).")
+                     f"(`{'`, `'.join(il_settings)}` apply only to IL stages trained here).")
     return write_experiment_report(out, tracks, seeds, results, wall, notes)
 
 
@@ -350,7 +350,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--il-from", default="", help="paper: reuse the IL stages of an `il` experiment folder "
                    "(<dir>/<track>__dagger__<seed>/il.pt) where they exist")
     p.add_argument("--dirl-config", default="", help="paper: dirl.train settings (.toml/.yaml) for the DIRL runs; "
-                   "action_repeat and il_affordances go to every run")
+                   "action_repeat and the il_ settings go to every run")
     p.add_argument("--out", default="", help="output folder (default runs/experiments/paper__<timestamp>)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
     a = p.parse_args(argv)

@@ -15,6 +15,14 @@ heading error and distance to the next curve, scaled), the "direct perception" o
 (Chen et al. 2015) as an auxiliary task (Jaderberg et al. 2017). The loss is
 mse(actions) + w mse(affordances): the features then hold what the expert's actions alone do
 not need, which a later stage (DIRL on the frozen encoder) may. The policy is unchanged.
+
+Slower curves (`ILConfig.slow_share` > 0): for that share of the curves each collecting car
+meets (drawn per car as it leaves a curve, d1 rising above 10 m, and as an episode starts) the
+executed throttle and brake follow `dirl.yardstick`'s speed plan to a curve speed drawn
+uniformly from `slow_curve_speeds`, while the steering is executed as above and every label is
+still the expert's. The expert demonstrates at one speed; an RL
+stage that keeps the IL steering but slows for curves (eq7) drives it where it never saw the
+road at that speed. With slower curves the aggregate also holds those states, labelled.
 """
 from __future__ import annotations
 
@@ -32,6 +40,7 @@ from torch import nn
 import dirl
 from dirl.nets import ILNet, NetConfig, pick_device
 from dirl.storage import load_checkpoint, load_dataset, save_checkpoint, save_dataset
+from dirl.yardstick import eq7_driver_actions
 
 Progress = Callable[[str, dict], None]
 
@@ -39,6 +48,9 @@ Progress = Callable[[str, dict], None]
 def _quiet(stage: str, stats: dict) -> None:
     pass
 
+
+#: d1 (m) at or below which a car is in a curve (eq7's d_curve; curve_stats and the slower curves).
+CURVE_D1 = 10.0
 
 #: What the affordance head predicts: sensor -> (cap, scale); target = clip(s, -cap, cap) * scale,
 #: each of order 1 (d1 in [0, 2]; speed 1.5 at 150 km/h). d1 is capped at 100 m: eq7 treats every d1 beyond 50 m alike.
@@ -55,7 +67,7 @@ def affordance_targets(sensors: np.ndarray, names: list[str]) -> np.ndarray:
 
 @dataclass
 class ILConfig:
-    """Imitation learning settings (every field has a CLI flag in `dirl.train`)."""
+    """Imitation learning settings (`dirl.train` has a flag for those a run usually changes)."""
 
     track: str = dirl.DEFAULT_TRACK
     seed: int = 0
@@ -91,6 +103,11 @@ class ILConfig:
     learner that imitates it imperfectly; 0.85 gave no completed lap, 0.7 did)."""
     affordance_weight: float = 0.0
     """Weight w of the affordance loss (0: no affordance head); see the module's doc."""
+    slow_share: float = 0.0
+    """Share of the curves the collecting cars drive slower than the expert (0: none, the
+    paper's IL); see the module's doc."""
+    slow_curve_speeds: tuple[float, float] = (40.0, 80.0)
+    """The curve speeds (km/h) such a curve's speed plan is drawn from, uniformly."""
     keep_best: bool = True
     """Return the round whose test drive went furthest (laps first, then distance) rather than
     the last round: DAgger's rounds do not improve monotonically."""
@@ -116,16 +133,29 @@ def policy_actions(net: ILNet, images: np.ndarray, device: torch.device) -> np.n
 
 
 def collect(env: dirl.VecEnv, labels: int, beta: float, net: ILNet | None, device: torch.device,
-            rng: np.random.Generator, progress: Progress = _quiet) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+            rng: np.random.Generator, progress: Progress = _quiet, slow_share: float = 0.0,
+            slow_curve_speeds: tuple[float, float] = (40.0, 80.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
     """Drives `env` with the beta-mixture of expert and `net` until `labels` states are
-    labelled by the expert. Returns (images uint8 (M, 3, H, W), expert actions (M, 3),
-    affordance targets (M, len(AFFORDANCES)), stats)."""
+    labelled by the expert; `slow_share` of the curves (per car) at a slower speed plan (see
+    the module's doc). Returns (images uint8 (M, 3, H, W), expert actions (M, 3), affordance
+    targets (M, len(AFFORDANCES)), stats)."""
     n = env.num_envs
     steps = math.ceil(labels / n)
     obs, _ = env.observe()
     images, actions, affordances = [], [], []
-    expert_steps = 0
+    expert_steps = slow_steps = 0
     failures = 0
+    # Each car's planned speed for the coming curve; NaN: its speed is left alone.
+    plan_speed = np.full(n, np.nan)
+    i_d1 = env.sensor_names.index("d1")
+    in_curve = obs["sensors"][:, i_d1] <= CURVE_D1
+
+    def draw_plans(cars: np.ndarray) -> None:
+        if slow_share > 0:  # no draws otherwise: the random stream stays the one without the option
+            slow = rng.random(len(cars)) < slow_share
+            plan_speed[cars] = np.where(slow, rng.uniform(*slow_curve_speeds, len(cars)), np.nan)
+
+    draw_plans(np.arange(n))
     t0 = time.perf_counter()
     for i in range(steps):
         label = env.expert_actions()
@@ -133,22 +163,29 @@ def collect(env: dirl.VecEnv, labels: int, beta: float, net: ILNet | None, devic
         actions.append(label)
         affordances.append(affordance_targets(obs["sensors"], env.sensor_names))
         if net is None or beta >= 1.0:
-            executed = label
+            executed = label.copy()
             expert_steps += n
         else:
             learner = policy_actions(net, obs["image"], device)
             use_expert = rng.random(n) < beta
             expert_steps += int(use_expert.sum())
             executed = np.where(use_expert[:, None], label, learner).astype(np.float32)
+        slowed = ~np.isnan(plan_speed)
+        if slowed.any():
+            planned = eq7_driver_actions(env, obs["sensors"], np.where(slowed, plan_speed, 0.0))
+            executed[slowed, 1:] = planned[slowed, 1:]
+            slow_steps += int(slowed.sum())
         obs, _, term, trunc, _ = env.step(executed)
         failures += int(term.sum())
+        was_in_curve, in_curve = in_curve, obs["sensors"][:, i_d1] <= CURVE_D1
+        draw_plans(np.flatnonzero(term | trunc | (was_in_curve & ~in_curve)))
         if i % 20 == 0:
             progress("collect", {"labels": (i + 1) * n, "of": steps * n})
     imgs = np.concatenate(images)[:labels]
     acts = np.concatenate(actions)[:labels]
     affs = np.concatenate(affordances)[:labels]
-    stats = {"labels": len(acts), "expert_share": expert_steps / (steps * n), "failures": failures,
-             "collect_s": time.perf_counter() - t0}
+    stats = {"labels": len(acts), "expert_share": expert_steps / (steps * n), "slow_share": slow_steps / (steps * n),
+             "failures": failures, "collect_s": time.perf_counter() - t0}
     return imgs, acts, affs, stats
 
 
@@ -214,7 +251,7 @@ def curve_stats(traj: np.ndarray) -> dict:
         return {"speed_curves_kmh": float("nan"), "speed_straights_kmh": float("nan"),
                 "abs_trackpos_curves": float("nan")}
     v, pos, d1 = traj[:, 2], np.abs(traj[:, 3]), traj[:, 4]
-    curve, straight = d1 <= 10.0, d1 > 50.0
+    curve, straight = d1 <= CURVE_D1, d1 > 50.0
     mean = lambda x, m: float(x[m].mean()) if m.any() else float("nan")  # noqa: E731
     return {"speed_curves_kmh": mean(v, curve), "speed_straights_kmh": mean(v, straight),
             "abs_trackpos_curves": mean(pos, curve)}
@@ -305,7 +342,8 @@ def run_dagger(cfg: ILConfig, out_dir: Path | None = None, progress: Progress = 
     for k in range(cfg.dagger_rounds + 1):
         beta = beta_for_round(cfg, k)
         progress("round", {"round": k, "beta": beta})
-        imgs, acts, affs, cstats = collect(env, cfg.labels, beta, None if k == 0 else net, device, rng, progress)
+        imgs, acts, affs, cstats = collect(env, cfg.labels, beta, None if k == 0 else net, device, rng, progress,
+                                           cfg.slow_share, cfg.slow_curve_speeds)
         images = np.concatenate([images, imgs])
         actions = np.concatenate([actions, acts])
         affordances = np.concatenate([affordances, affs])

@@ -45,6 +45,8 @@ class TrainConfig:
     il_max_updates: int = field(default=600, metadata={"help": "at most this many gradient steps per IL round (0: no cap)"})
     il_affordances: float = field(default=0.0, metadata={"help": "weight of the IL net's affordance loss: its features also learn "
                                                                  "the speed, trackPos, angle and distance to the next curve (0: off)"})
+    il_slow_share: float = field(default=0.0, metadata={"help": "share of the IL collecting episodes whose throttle and brake follow a "
+                                                                "slower speed plan (curve speed 40-80 km/h), labels still the expert's (0: off)"})
     episodes: int = field(default=0, metadata={"help": "stop RL after this many training episodes (0: use --steps)"})
     steps: int = field(default=40_000, metadata={"help": "RL environment steps (summed over cars)"})
     num_envs: int = field(default=4, metadata={"help": "cars collecting RL experience in parallel"})
@@ -179,6 +181,8 @@ def validate(cfg: TrainConfig) -> None:
         raise SystemExit("--steps or --episodes must be at least 1")
     if not (math.isfinite(cfg.il_affordances) and cfg.il_affordances >= 0):
         raise SystemExit(f"--il-affordances must be a finite number >= 0, got {cfg.il_affordances}")
+    if not (math.isfinite(cfg.il_slow_share) and 0 <= cfg.il_slow_share <= 1):
+        raise SystemExit(f"--il-slow-share must be in [0, 1], got {cfg.il_slow_share}")
     ou_means(cfg)
     ou_sigmas(cfg)
     anchor_dims(cfg)
@@ -292,6 +296,8 @@ def il_stage(cfg: TrainConfig, run: Path, bar: Bar):
         bar.log(f"[il] reusing {cfg.il_checkpoint}")
         if cfg.il_affordances and net.affordance is None:
             bar.log("[il] note: --il-affordances applies to an IL stage trained here; the reused one has no affordance head")
+        if cfg.il_slow_share:
+            bar.log("[il] note: --il-slow-share applies to an IL stage trained here, not to the reused one")
         return net, ck.get("rounds", [])
     if (run / "il" / "il.pt").is_file():
         net, ck = load_il_checkpoint(run / "il" / "il.pt")
@@ -299,7 +305,7 @@ def il_stage(cfg: TrainConfig, run: Path, bar: Bar):
         return net, ck.get("rounds", [])
     rounds = 0 if cfg.algo == "il" else cfg.dagger_rounds
     il_cfg = ILConfig(track=cfg.track, seed=cfg.seed, labels=cfg.il_labels, dagger_rounds=rounds,
-                      epochs=cfg.il_epochs, max_updates=cfg.il_max_updates, affordance_weight=cfg.il_affordances, device=cfg.device, eval_steps=cfg.eval_steps, reward=cfg.reward)
+                      epochs=cfg.il_epochs, max_updates=cfg.il_max_updates, affordance_weight=cfg.il_affordances, slow_share=cfg.il_slow_share, device=cfg.device, eval_steps=cfg.eval_steps, reward=cfg.reward)
     res = run_dagger(il_cfg, run / "il", progress=bar)
     write_csv(run / "il" / "dagger.csv", res["rounds"])
     return res["net"], res["rounds"]
