@@ -8,8 +8,10 @@ the returns in actions of k control steps, as `dirl.train` does. `--curve-speed`
 take comma-separated lists: one row per pair (the best plan of the family).
 
 `--il <il.pt>` also drives that IL policy and the eq7 plan with the IL policy's steering in
-place of the expert's: the most a DIRL actor that keeps the IL steering (`configs/dirl-speed.toml`
-holds it 10x harder than the speed) can earn by the speed alone, against that IL policy.
+place of the expert's: what a DIRL actor that keeps the IL steering (`configs/dirl-speed.toml`
+holds it 10x harder than the speed) can earn by its speed alone, if it drove the plan. The best
+plan of a grid is a ceiling for the runs in practice (docs/learning.md, session 9), not a proof
+that no speed policy does better.
 
     python scripts/eq7_reference.py --track ../shared/tracks/g-track-1.xml --action-repeat 4 \\
         --curve-speed 47,50 --decel 6,8 --il runs/<run>/il/il.pt

@@ -10,8 +10,8 @@ unless `--steps` (about 90 minutes in all on 2 CPU cores). Writes `experiment.md
 figures, the Table 7 analogue and, beside each of the paper's claims, what this run measured.
 `--dirl-config FILE` (e.g. configs/dirl-speed.toml) gives the DIRL runs `dirl.train` settings;
 of those, the ones that change what a step is or the shared IL stage (`SHARED_BY_ALL_RUNS`:
-action repeat, the IL stage's affordances and slower episodes) go to every run, so that IL, DDPG, AMDDPG and DIRL are measured
-in the same steps from the same IL stage.
+action repeat, the IL stage's affordances and slower curves) go to every run, so that IL, DDPG,
+AMDDPG and DIRL are measured in the same steps from the same IL stage.
 
 `il` trains, on each track (g-track-1 and the built-in tracks by default), DAgger (beta 1, then
 0.5, 0.25, ...) and behavioural cloning through the same loop with beta = 1 in every round: the

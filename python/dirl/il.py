@@ -20,9 +20,9 @@ Slower curves (`ILConfig.slow_share` > 0): for that share of the curves each col
 meets (drawn per car as it leaves a curve, d1 rising above 10 m, and as an episode starts) the
 executed throttle and brake follow `dirl.yardstick`'s speed plan to a curve speed drawn
 uniformly from `slow_curve_speeds`, while the steering is executed as above and every label is
-still the expert's. The expert demonstrates at one speed; an RL
-stage that keeps the IL steering but slows for curves (eq7) drives it where it never saw the
-road at that speed. With slower curves the aggregate also holds those states, labelled.
+still the expert's. The expert demonstrates at one speed; an RL stage that keeps the IL
+steering but slows for curves (eq7) drives it where it never saw the road at that speed. With
+slower curves the aggregate also holds those states, labelled.
 """
 from __future__ import annotations
 

@@ -45,8 +45,8 @@ class TrainConfig:
     il_max_updates: int = field(default=600, metadata={"help": "at most this many gradient steps per IL round (0: no cap)"})
     il_affordances: float = field(default=0.0, metadata={"help": "weight of the IL net's affordance loss: its features also learn "
                                                                  "the speed, trackPos, angle and distance to the next curve (0: off)"})
-    il_slow_share: float = field(default=0.0, metadata={"help": "share of the IL collecting episodes whose throttle and brake follow a "
-                                                                "slower speed plan (curve speed 40-80 km/h), labels still the expert's (0: off)"})
+    il_slow_share: float = field(default=0.0, metadata={"help": "share of the curves the IL collecting cars drive to a slower speed "
+                                                                "plan (curve speed 40-80 km/h), labels still the expert's (0: off)"})
     episodes: int = field(default=0, metadata={"help": "stop RL after this many training episodes (0: use --steps)"})
     steps: int = field(default=40_000, metadata={"help": "RL environment steps (summed over cars)"})
     num_envs: int = field(default=4, metadata={"help": "cars collecting RL experience in parallel"})
