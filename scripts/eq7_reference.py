@@ -19,36 +19,13 @@ that no speed policy does better.
 from __future__ import annotations
 
 import argparse
-from typing import Callable
 
 import numpy as np
 import torch
 
 import dirl
 from dirl.il import curve_stats, load_il_checkpoint
-from dirl.yardstick import eq7_driver_actions
-
-Act = Callable[[dict, dirl.VecEnv], np.ndarray]
-
-
-def drive(track: str, steps: int, act: Act, expert_speed: float, action_repeat: int, image: bool) -> dict:
-    """`steps` actions from the start line; the eq7 reward of each and the curve statistics."""
-    env = dirl.VecEnv(track, num_envs=1, seed=0, reward="eq7", max_steps=(steps + 1) * action_repeat, image=image,
-                      expert_speed=expert_speed, action_repeat=action_repeat)
-    obs, _ = env.reset(seed=0)
-    names = env.sensor_names
-    i_v, i_d1, i_pos = names.index("speedX"), names.index("d1"), names.index("trackPos")
-    rewards, traj = [], []
-    failed = False
-    for _ in range(steps):
-        obs, r, term, _, _ = env.step(act(obs, env))
-        s = obs["sensors"][0]
-        rewards.append(float(r[0]))
-        traj.append((0.0, 0.0, s[i_v], s[i_pos], s[i_d1]))
-        if term[0]:
-            failed = True
-            break
-    return {"rewards": np.array(rewards), "failed": failed, **curve_stats(np.array(traj, np.float32))}
+from dirl.yardstick import Act, drive, plan_with_steering
 
 
 def floats(text: str) -> list[float]:
@@ -67,28 +44,22 @@ def main() -> None:
     horizons = (300, 1200, 3000)
     steps = max(horizons)
     il = load_il_checkpoint(args.il)[0] if args.il else None
-
-    def il_actions(obs: dict, env: dirl.VecEnv) -> np.ndarray:
-        return il(torch.from_numpy(obs["image"])).numpy()
-
-    def plan(cs: float, dec: float, il_steering: bool) -> Act:
-        return lambda obs, env: eq7_driver_actions(env, obs["sensors"], cs, dec,
-                                                   steering=il_actions(obs, env)[:, 0] if il_steering else None)
-
     rows: list[tuple[str, Act]] = [(f"expert at {args.expert_speed}", lambda obs, env: env.expert_actions())]
     if il is not None:
-        rows.append(("IL", il_actions))
+        rows.append(("IL", lambda obs, env: il(torch.from_numpy(obs["image"])).numpy()))
     for cs in args.curve_speed:
         for dec in args.decel:
-            rows.append((f"eq7 plan {cs:g} km/h, {dec:g} m/s^2", plan(cs, dec, False)))
+            rows.append((f"eq7 plan {cs:g} km/h, {dec:g} m/s^2", plan_with_steering(None, cs, dec)))
             if il is not None:
-                rows.append(("  the same, IL steering", plan(cs, dec, True)))
+                rows.append(("  the same, IL steering", plan_with_steering(il, cs, dec)))
     for name, act in rows:
         with torch.no_grad():
-            r = drive(args.track, steps, act, args.expert_speed, args.action_repeat, image=il is not None)
+            r = drive(args.track, steps, act, args.action_repeat, image=il is not None, expert_speed=args.expert_speed)
+        v, pos, d1 = r["states"].T
+        stats = curve_stats(np.column_stack([np.zeros_like(v), np.zeros_like(v), v, pos, d1]))  # (x, y) unused
         sums = ", ".join(f"{h} steps {r['rewards'][:h].sum():,.0f}" for h in horizons)
-        print(f"{name}: {sums}; curves {r['speed_curves_kmh']:.1f} km/h, straights {r['speed_straights_kmh']:.1f} km/h, "
-              f"abs(trackPos) in curves {r['abs_trackpos_curves']:.3f}{'; FAILED' if r['failed'] else ''}", flush=True)
+        print(f"{name}: {sums}; curves {stats['speed_curves_kmh']:.1f} km/h, straights {stats['speed_straights_kmh']:.1f} km/h, "
+              f"abs(trackPos) in curves {stats['abs_trackpos_curves']:.3f}{'; FAILED' if r['failed'] else ''}", flush=True)
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ import torch
 
 import dirl
 from dirl.train import TrainConfig, load_run_learner
-from dirl.yardstick import eq7_driver_actions
+from dirl.yardstick import plan_with_steering
 
 ZONES = {"straight": lambda d1: d1 > 50, "approach": lambda d1: (d1 > 10) & (d1 <= 50), "curve": lambda d1: d1 <= 10}
 
@@ -58,15 +58,11 @@ def main() -> None:
     if cfg.algo != "dirl":
         raise SystemExit(f"{args.run}: algo {cfg.algo}; this reads dirl runs")
     run_policy = learner.policy()
-
-    def il_steering(obs: dict) -> np.ndarray:
-        return il(torch.from_numpy(obs["image"])).numpy()[:, 0]
-
     policies = {
         "IL": lambda obs, env: il(torch.from_numpy(obs["image"])).detach().numpy(),
         "DIRL": lambda obs, env: run_policy(obs),
-        "eq7 reference": lambda obs, env: eq7_driver_actions(env, obs["sensors"]),
-        "  IL steering": lambda obs, env: eq7_driver_actions(env, obs["sensors"], steering=il_steering(obs)),
+        "eq7 reference": plan_with_steering(None),
+        "  IL steering": plan_with_steering(il),
     }
     print(f"{args.run.name} ({cfg.reward}, action repeat {cfg.action_repeat}), first {args.steps} actions")
     print(f"{'policy':14s} {'return':>9s}  " + "  ".join(f"{z + ' (actions, return, km/h)':>36s}" for z in ZONES))

@@ -302,6 +302,8 @@ def test_experiments_paper_quick_writes_every_plot_and_table(tmp_path, shared_tr
     md = (tmp_path / "experiment.md").read_text()
     for claim in ("30-60 %", "half the training episodes", "completes every map", "smoother"):
         assert claim in md
+    # Beside the 300-step ratios: the eq7 plan steered by each track's IL policy, as a ratio too.
+    assert md.count("the eq7 plan with IL's steering: ") == 3
     for png in ("learning_curves_g-track-1.png", "learning_curves_dirl-technical.png", "il_vs_dirl_return_300.png",
                 "trajectories_il_vs_dirl.png", "speed_map_dirl.png"):
         assert (tmp_path / png).is_file(), png

@@ -7,7 +7,9 @@ or an installed torcs-data — else dirl-speedway; then dirl-technical and dirl-
 eq6 and eq6-limit50 on the first track; `--seeds N` repeats with seeds 0..N-1. One IL stage per
 track and seed is trained and shared by IL, DIRL and AMDDPG; each RL run has 20,000 env steps
 unless `--steps` (about 90 minutes in all on 2 CPU cores). Writes `experiment.md` with the
-figures, the Table 7 analogue and, beside each of the paper's claims, what this run measured.
+figures, the Table 7 analogue and, beside each of the paper's claims, what this run measured
+(beside each 300-step ratio, that of `dirl.yardstick`'s eq7 plan steered by the IL policy: what
+keeping the IL steering leaves to the speed).
 `--dirl-config FILE` (e.g. configs/dirl-speed.toml) gives the DIRL runs `dirl.train` settings;
 of those, the ones that change what a step is or the shared IL stage (`SHARED_BY_ALL_RUNS`:
 action repeat, the IL stage's affordances and slower curves) go to every run, so that IL, DDPG,
@@ -38,6 +40,7 @@ from dirl.report import (
     save_json,
     table,
 )
+from dirl.yardstick import drive, plan_with_steering
 
 
 def default_tracks() -> list[str]:
@@ -97,6 +100,7 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results: dict = {}
+    plans: dict = {}  # (seed, track) -> il_steering_plan_return
     for seed in range(seeds):
         for ti, track in enumerate(tracks):
             base = dict(track=track, seed=seed, quick=quick, out=str(out / "runs"), progress=progress, reward="eq7",
@@ -113,6 +117,8 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
             if ti == 0 and "dirl" in algos:
                 jobs += [("dirl", "eq6"), ("dirl", "eq6-limit50")]
             results[(seed, track, "il", "eq7")] = il
+            if "dirl" in algos:
+                plans[(seed, track)] = il_steering_plan_return(il_ck, track, shared.get("action_repeat", 1))
             for algo, reward in jobs:
                 cfg = {**base, "algo": algo, "reward": reward, "il_checkpoint": il_ck if algo != "ddpg" else "",
                        "eval_il": False, **(dirl_only if algo == "dirl" else {})}
@@ -130,7 +136,20 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
     if (il_settings := [k for k in ("il_affordances", "il_slow_share") if shared.get(k)]) and il_from:
         notes.append(f"IL stages reused from `{il_from}` where they exist were trained as they were there "
                      f"(`{'`, `'.join(il_settings)}` apply only to IL stages trained here).")
-    return write_experiment_report(out, tracks, seeds, results, wall, notes)
+    if plans:
+        notes.append("In brackets beside the 300-step ratios: `dirl.yardstick`'s eq7 plan (50 km/h in curves, braking "
+                     "at 8 m/s^2) steered by the IL policy, against the IL policy: what a DIRL actor that keeps the IL "
+                     "steering earns by its speed alone if it drives that plan (docs/learning.md, session 9).")
+    return write_experiment_report(out, tracks, seeds, results, wall, notes, plans)
+
+
+def il_steering_plan_return(il_checkpoint: str, track: str, action_repeat: int, steps: int = 300) -> float:
+    """The eq7 return over `steps` actions from the start line of `dirl.yardstick`'s plan (50 km/h
+    in curves, braking at 8 m/s^2) steered by the IL policy of `il_checkpoint`."""
+    from dirl.il import load_il_checkpoint
+
+    net, _ = load_il_checkpoint(il_checkpoint)
+    return float(drive(track, steps, plan_with_steering(net), action_repeat, image=True)["rewards"].sum())
 
 
 def _eval_row(summary: dict, policy: str) -> dict:
@@ -141,7 +160,9 @@ def _eval_row(summary: dict, policy: str) -> dict:
 
 
 def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: dict, wall: float,
-                            notes: list[str] = ()) -> Path:
+                            notes: list[str] = (), plans: dict | None = None) -> Path:
+    """`plans`: (seed, track) -> the IL-steered eq7 plan's 300-step return, shown beside the
+    300-step ratios."""
     rows, curves, r300 = [], {}, {}
     lap_eps: dict = {}
     for (seed, track, algo, reward), s in results.items():
@@ -191,7 +212,11 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
         plots.append(plot_trajectories(dirl.load_track(t1), trajs, out / "trajectories_il_vs_dirl.png"))
         if "dirl" in trajs:
             plots.append(plot_speed_map(dirl.load_track(t1), trajs["dirl"], out / "speed_map_dirl.png"))
-    claims = paper_claims(results, tracks, lap_eps, r300m, r3000m)
+    plan_means = {}
+    for (_seed, track), ret in (plans or {}).items():
+        plan_means.setdefault(track_label(track), []).append(ret)
+    claims = paper_claims(results, tracks, lap_eps, r300m, r3000m,
+                          {t: float(np.mean(v)) for t, v in plan_means.items()})
     cols = ["seed", "track", "algorithm", "training episodes", "first lap after episodes", "test steps",
             "total reward", "return (300 steps)", "return (3000 steps)", "lap time (s)", "avg speed (km/h)",
             "track completed"]
@@ -216,12 +241,15 @@ def _ratios(means: dict, tracks: list[str]) -> list[tuple[str, float]]:
     return ratios
 
 
-def paper_claims(results, tracks, lap_eps, r300m, r3000m) -> list[dict]:
+def paper_claims(results, tracks, lap_eps, r300m, r3000m, plan_means: dict | None = None) -> list[dict]:
     claims = []
     for h, means, note in ((300, r300m, ""), (3000, r3000m, " (dirl's longer horizon, not the paper's)")):
         ratios = _ratios(means, tracks)
+        plan_ratios = _ratios({t: {"il": means[t]["il"], "dirl": plan_means[t]} for t in (plan_means or {})
+                               if "il" in means.get(t, {})}, tracks) if h == 300 else []
+        context = {t: f" (the eq7 plan with IL's steering: {r:.2f}x)" for t, r in plan_ratios}
         claims.append({"claim": f"DIRL's return over {h} steps is 30-60 % above IL's on each map{note}",
-                       "measured": ", ".join(f"{t}: {r:.2f}x" for t, r in ratios) or "n/a",
+                       "measured": ", ".join(f"{t}: {r:.2f}x{context.get(t, '')}" for t, r in ratios) or "n/a",
                        "holds": "yes" if ratios and all(r >= 1.3 for _, r in ratios) else "no"})
     parts, holds = [], []
     for t in tracks:

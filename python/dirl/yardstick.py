@@ -12,9 +12,15 @@ the return a DIRL actor that keeps the IL steering and learns only the speed cou
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
+import torch
 
 import dirl
+
+#: A driver for `drive`: (observation, env) -> (1, 3) actions.
+Act = Callable[[dict, dirl.VecEnv], np.ndarray]
 
 
 def target_speed(d1: float, curve_speed: float = 50.0, decel: float = 8.0) -> float:
@@ -40,3 +46,35 @@ def eq7_driver_actions(env: dirl.VecEnv, sensors: np.ndarray, curve_speed: float
         a[i, 1] = 1.0 if v[i] < target - 1 else max(0.0, 0.3 - 0.1 * (v[i] - target))
         a[i, 2] = 0.0 if v[i] < target + 1 else min(1.0, 0.1 * (v[i] - target))
     return a
+
+
+def plan_with_steering(net: torch.nn.Module | None, curve_speed: float = 50.0, decel: float = 8.0) -> Act:
+    """The eq7 plan as a driver for `drive`, steered by `net` (an IL net: images in, actions
+    out; the observations must then carry images) or, with None, by the expert."""
+    def act(obs: dict, env: dirl.VecEnv) -> np.ndarray:
+        steering = None
+        if net is not None:
+            with torch.no_grad():
+                steering = net(torch.from_numpy(obs["image"])).numpy()[:, 0]
+        return eq7_driver_actions(env, obs["sensors"], curve_speed, decel, steering=steering)
+    return act
+
+
+def drive(track: str | dirl.Track, steps: int, act: Act, action_repeat: int = 1, image: bool = False,
+          expert_speed: float = 1.0) -> dict:
+    """One car from the start line (seed 0, reward eq7) driven by `act` for `steps` actions of
+    `action_repeat` control steps, or until it fails. Returns the actions' rewards, whether it
+    failed, and after each action (speedX km/h, trackPos, d1 m) as `states` (n, 3)."""
+    env = dirl.VecEnv(track, num_envs=1, seed=0, reward="eq7", max_steps=(steps + 1) * action_repeat, image=image,
+                      expert_speed=expert_speed, action_repeat=action_repeat)
+    obs, _ = env.reset(seed=0)
+    cols = [env.sensor_names.index(k) for k in ("speedX", "trackPos", "d1")]
+    rewards, states, failed = [], [], False
+    for _ in range(steps):
+        obs, r, term, _, _ = env.step(act(obs, env))
+        rewards.append(float(r[0]))
+        states.append(obs["sensors"][0, cols])
+        if term[0]:
+            failed = True
+            break
+    return {"rewards": np.array(rewards), "failed": failed, "states": np.array(states, np.float32).reshape(-1, 3)}
