@@ -128,6 +128,16 @@ def test_il_slow_share_option_is_checked():
             parse_args(["--il-slow-share", bad])
 
 
+def test_il_steering_margin_option_is_checked():
+    from dirl.train import parse_args
+
+    assert parse_args(["--il-steering", "--il-steering-margin", "0.05"]).il_steering_margin == 0.05
+    for bad in (["--il-steering", "--il-steering-margin", "-0.1"], ["--il-steering", "--il-steering-margin", "nan"],
+                ["--il-steering-margin", "0.05"]):
+        with pytest.raises(SystemExit, match="--il-steering-margin"):
+            parse_args(bad)
+
+
 def test_slower_curves_show_the_il_data_slower_states_with_the_experts_labels():
     """`slow_share` 1 with curve speeds 35-40 km/h: the collected curve states are slower than
     the expert's and the labels there still ask for the expert's (higher) speed; with

@@ -14,6 +14,7 @@ import time
 import numpy as np
 import pytest
 import torch
+from torch import nn
 
 import dirl
 from dirl.ddpg import ALGOS, DDPGConfig, Learner
@@ -102,6 +103,25 @@ def test_il_steering_keeps_the_il_policys_steering_and_learns_the_speed():
     assert np.abs(a[:, 1:] - il_a[:, 1:]).max() > 1e-3  # the speed has moved
     with pytest.raises(ValueError, match="il_steering"):
         Learner(DDPGConfig(algo="ddpg-features", il_steering=True), il, torch.device("cpu"))
+
+
+def test_il_steering_with_a_margin_moves_the_line_by_less_than_the_margin():
+    from dirl.ddpg import ILSteering
+
+    torch.manual_seed(0)
+    il_actor, actor = nn.Linear(4, 3), nn.Linear(4, 3)
+    x = torch.randn(64, 4) * 3
+    with torch.no_grad():
+        il_steer, own = il_actor(x)[:, 0], actor(x)
+    assert (own[:, 0] - il_steer).abs().max() > 1.0  # the two actors' lines differ by far more than the margin
+    out = ILSteering(il_actor, actor, margin=0.2)(x)
+    assert (out[:, 0] - il_steer).abs().max() <= 0.2 + 1e-6 and (out[:, 0] - il_steer).abs().max() > 0.15
+    assert torch.equal(out[:, 1:], own[:, 1:]) and torch.equal(ILSteering(il_actor, actor)(x)[:, 0], il_steer)
+    out[:, 0].sum().backward()  # the learned actor's steering gets the gradient, within the margin
+    assert actor.weight.grad[0].abs().sum() > 0 and il_actor.weight.grad is None
+    for bad in (dict(il_steering_margin=0.1), dict(il_steering=True, il_steering_margin=-0.1)):
+        with pytest.raises(ValueError, match="il_steering_margin"):
+            Learner(DDPGConfig(algo="dirl", **bad), ILNet(), torch.device("cpu"))
 
 
 def test_dirl_actor_starts_from_the_il_action_net():

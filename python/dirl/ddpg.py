@@ -102,6 +102,9 @@ class DDPGConfig:
     il_steering: bool = False
     """dirl only (frozen encoder): the actor steers exactly as the frozen IL actor and learns
     only throttle and brake (`ILSteering`)."""
+    il_steering_margin: float = 0.0
+    """With `il_steering`: the learned steering may differ from the IL actor's by at most this
+    (`ILSteering`'s margin; 0: exactly IL's)."""
     twin_q: bool = False
     """TD3's clipped double Q (Fujimoto et al. 2018): two critics, targets from the smaller
     of their target networks' values; the actor follows the first."""
@@ -201,17 +204,25 @@ class FirstColumns(nn.Module):
 class ILSteering(nn.Module):
     """An actor whose steering is the frozen IL actor's and whose throttle and brake are learned:
     the reward may reshape the speed but not the line. (A pull on the steering alone cannot
-    hold it: the three heads share their hidden layer, so moving the speed moves the steering.)"""
+    hold it: the three heads share their hidden layer, so moving the speed moves the steering.)
+    With a `margin` m > 0 the line may move a little: steer = s_IL + m tanh((s - s_IL) / m),
+    s the learned actor's own steering, so |steer - s_IL| <= m whatever the actor learns (and
+    steer ~ s where s is close to s_IL)."""
 
-    def __init__(self, il_actor: nn.Module, actor: nn.Module):
+    def __init__(self, il_actor: nn.Module, actor: nn.Module, margin: float = 0.0):
         super().__init__()
         self.il = il_actor.requires_grad_(False)
         self.actor = actor
+        self.margin = margin
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         with torch.no_grad():
-            steer = self.il(features)[:, :1]
-        return torch.cat([steer, self.actor(features)[:, 1:]], dim=1)
+            il_steer = self.il(features)[:, :1]
+        out = self.actor(features)
+        steer = il_steer
+        if self.margin > 0:
+            steer = il_steer + self.margin * torch.tanh((out[:, :1] - il_steer) / self.margin)
+        return torch.cat([steer, out[:, 1:]], dim=1)
 
 
 class ActorCritic(nn.Module):
@@ -337,6 +348,8 @@ class Learner:
         self.sensor_scale = None
         if cfg.il_steering and (cfg.algo != "dirl" or cfg.encoder_lr > 0):
             raise ValueError("il_steering needs algo dirl with the frozen encoder (encoder_lr 0)")
+        if not (0 <= cfg.il_steering_margin < 2) or (cfg.il_steering_margin and not cfg.il_steering):
+            raise ValueError(f"il_steering_margin must be in [0, 2) and needs il_steering, got {cfg.il_steering_margin}")
         if cfg.critic_sensors:
             if cfg.algo not in FROZEN_ENCODER_ALGOS or cfg.encoder_lr > 0:
                 raise ValueError("critic_sensors needs a frozen encoder: algo dirl (encoder_lr 0), ddpg-features or amddpg")
@@ -350,7 +363,7 @@ class Learner:
         if cfg.algo == "dirl":
             actor = copy.deepcopy(il_net.action)
             if cfg.il_steering:
-                actor = ILSteering(copy.deepcopy(il_net.action), actor)
+                actor = ILSteering(copy.deepcopy(il_net.action), actor, cfg.il_steering_margin)
             actor_encoder = features_of()
             if cfg.encoder_lr > 0:
                 # Fine-tune a copy of the encoder with the actor (the frozen one still feeds the

@@ -86,6 +86,8 @@ class TrainConfig:
     il_anchor_dims: str = field(default="1,1,1", metadata={"help": "dirl: relative weights of the IL pull on steer, throttle and brake "
                                                             "(e.g. 10,0.1,0.1 holds IL's steering and lets the reward reshape the speed)"})
     il_steering: bool = field(default=False, metadata={"help": "dirl: steer exactly as the IL policy and learn only throttle and brake"})
+    il_steering_margin: float = field(default=0.0, metadata={"help": "with --il-steering: the learned steering may differ from IL's "
+                                                                     "by at most this (0: exactly IL's)"})
     n_step: int = field(default=1, metadata={"help": "n-step targets: each stored transition sums n rewards and bootstraps with gamma^n (1: one-step)"})
     threaded: bool = field(default=True, metadata={"help": "collect and learn in parallel threads (False: reproducible)"})
     checkpoint_every_s: float = field(default=30.0, metadata={"help": "seconds between RL checkpoints"})
@@ -177,6 +179,8 @@ def validate(cfg: TrainConfig) -> None:
         raise SystemExit("--critic-sensors needs a frozen encoder: --algo dirl (without --encoder-lr), ddpg-features or amddpg")
     if cfg.il_steering and (cfg.algo != "dirl" or cfg.encoder_lr > 0):
         raise SystemExit("--il-steering needs --algo dirl without --encoder-lr")
+    if not (math.isfinite(cfg.il_steering_margin) and 0 <= cfg.il_steering_margin < 2) or (cfg.il_steering_margin and not cfg.il_steering):
+        raise SystemExit(f"--il-steering-margin must be in [0, 2) and needs --il-steering, got {cfg.il_steering_margin}")
     if cfg.steps < 1 and cfg.episodes < 1:
         raise SystemExit("--steps or --episodes must be at least 1")
     if not (math.isfinite(cfg.il_affordances) and cfg.il_affordances >= 0):
@@ -323,7 +327,7 @@ def ddpg_config(cfg: TrainConfig):
                       noise_start=noise, noise_end=0.1 * noise, actor_lr=cfg.actor_lr, pixel_encoder=cfg.pixel_encoder,
                       eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale, il_anchor=cfg.il_anchor,
                       tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise, ou_mu=ou_means(cfg), ou_sigma=ou_sigmas(cfg),
-                      il_anchor_dims=anchor_dims(cfg), il_steering=cfg.il_steering, n_step=cfg.n_step,
+                      il_anchor_dims=anchor_dims(cfg), il_steering=cfg.il_steering, il_steering_margin=cfg.il_steering_margin, n_step=cfg.n_step,
                       action_repeat=cfg.action_repeat, critic_sensors=cfg.critic_sensors)
     if cfg.quick:
         # Episodes of 100 steps, so that some finish (and the learning curve has points) in 600.
