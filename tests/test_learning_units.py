@@ -138,6 +138,14 @@ def test_il_steering_margin_option_is_checked():
             parse_args(bad)
 
 
+def test_actor_speed_option_needs_the_critic_sensors():
+    from dirl.train import parse_args
+
+    assert parse_args(["--critic-sensors", "--actor-speed"]).actor_speed
+    with pytest.raises(SystemExit, match="--actor-speed"):
+        parse_args(["--actor-speed"])
+
+
 def test_slower_curves_show_the_il_data_slower_states_with_the_experts_labels():
     """`slow_share` 1 with curve speeds 35-40 km/h: the collected curve states are slower than
     the expert's and the labels there still ask for the expert's (higher) speed; with
@@ -288,9 +296,9 @@ def test_the_exploration_noise_default_depends_on_the_actor_initialisation():
     assert exploration_noise(TrainConfig(algo="dirl", noise=0.0)) == 0.0
 
 
-def test_ou_means_sigmas_and_anchor_dims_are_configurable_and_checked():
+def test_ou_means_sigmas_thetas_and_anchor_dims_are_configurable_and_checked():
     from dirl.ddpg import DDPGConfig
-    from dirl.train import TrainConfig, anchor_dims, ou_means, ou_sigmas, parse_args
+    from dirl.train import TrainConfig, anchor_dims, ddpg_config, ou_means, ou_sigmas, ou_thetas, parse_args
 
     assert ou_means(TrainConfig()) == DDPGConfig().ou_mu  # the literature's by default
     assert ou_means(parse_args(["--ou-mu", "0,0,0"])) == (0.0, 0.0, 0.0)
@@ -303,6 +311,11 @@ def test_ou_means_sigmas_and_anchor_dims_are_configurable_and_checked():
     for bad in ("0.1,0.3", "0.1,-0.3,0.3", "0.1,inf,0.3"):
         with pytest.raises(SystemExit, match="--ou-sigma"):
             parse_args(["--ou-sigma", bad])
+    assert ou_thetas(TrainConfig()) == DDPGConfig().ou_theta
+    assert ddpg_config(parse_args(["--ou-theta", "0.6,0.25,0.25"])).ou_theta == (0.6, 0.25, 0.25)
+    for bad in ("0.6,0,1", "0.6,-1,1", "0.6,1"):
+        with pytest.raises(SystemExit, match="--ou-theta"):
+            parse_args(["--ou-theta", bad])
     assert anchor_dims(parse_args(["--il-anchor-dims", "1,0.03,0.03"])) == (1.0, 0.03, 0.03)
     with pytest.raises(SystemExit, match="--il-anchor-dims"):
         parse_args(["--il-anchor-dims", "1,-1,0"])

@@ -124,6 +124,44 @@ def test_il_steering_with_a_margin_moves_the_line_by_less_than_the_margin():
             Learner(DDPGConfig(algo="dirl", **bad), ILNet(), torch.device("cpu"))
 
 
+@pytest.mark.parametrize("algo", ["dirl", "ddpg-features", "amddpg"])
+def test_an_actor_with_the_speed_reads_it_and_starts_as_the_il_actor(algo):
+    from dirl.ddpg import CRITIC_SENSORS
+
+    torch.manual_seed(0)
+    il = ILNet()
+    cfg = DDPGConfig(algo=algo, batch_size=8, amddpg_k=2, critic_sensors=True, actor_speed=True, il_anchor=1.0,
+                     il_steering=algo == "dirl", actor_lr=1e-2)
+    learner = Learner(cfg, il, torch.device("cpu"))
+    fdim = cfg.net.feature_dim
+    images = torch.randint(0, 255, (8, 3, 64, 64), dtype=torch.uint8)
+    sensors = np.random.default_rng(0).standard_normal((8, len(dirl.SENSOR_NAMES))).astype(np.float32) * 50
+    stored = learner.encode(images.numpy(), sensors)
+    if algo == "dirl":  # the speed's weights start at zero: the IL actor's actions
+        with torch.no_grad():
+            np.testing.assert_allclose(learner.act(stored), il(images).numpy(), atol=1e-6)
+    ring = dirl.ReplayRing(64, learner.obs_shape, np.float32, seed=0)
+    rng = np.random.default_rng(1)
+    ring.add_batch(stored, rng.random((8, 3), dtype=np.float32), rng.standard_normal(8).astype(np.float32) * 100,
+                   np.zeros(8, bool), np.zeros(8, bool), stored)
+    for _ in range(20):
+        learner.update(ring, updates_done=10**6)
+    # The actor now depends on the speed column and on no other sensor; the policy feeds it.
+    faster, other = stored.copy(), stored.copy()
+    faster[:, fdim + list(CRITIC_SENSORS).index("speedX")] += 1.0
+    other[:, fdim:] = 0.0
+    other[:, fdim + list(CRITIC_SENSORS).index("speedX")] = stored[:, fdim + list(CRITIC_SENSORS).index("speedX")]
+    assert np.abs(learner.act(faster)[:, 1:] - learner.act(stored)[:, 1:]).max() > 1e-4
+    np.testing.assert_array_equal(learner.act(other), learner.act(stored))
+    obs = {"image": images.numpy(), "sensors": sensors}
+    np.testing.assert_allclose(learner.policy()(obs), learner.act(stored), atol=1e-6)
+    if algo == "dirl":  # the steering is still exactly IL's
+        with torch.no_grad():
+            np.testing.assert_array_equal(learner.act(faster)[:, 0], learner.act(stored)[:, 0])
+    with pytest.raises(ValueError, match="actor_speed"):
+        Learner(DDPGConfig(algo=algo, actor_speed=True), il, torch.device("cpu"))
+
+
 def test_dirl_actor_starts_from_the_il_action_net():
     il = ILNet()
     learner = Learner(DDPGConfig(algo="dirl"), il, torch.device("cpu"))

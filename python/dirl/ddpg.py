@@ -42,7 +42,7 @@ import copy
 import math
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -135,6 +135,10 @@ class DDPGConfig:
     """Asymmetric actor-critic (Pinto et al. 2018), for the algorithms on the frozen encoder:
     the critic also sees the true state (`CRITIC_SENSORS`), the actor still only the image
     features. The critic is used in training only, so the policy stays vision-only."""
+    actor_speed: bool = False
+    """The actor also reads the car's speed (speedX, a speedometer beside the camera; needs
+    `critic_sensors`, whose stored columns hold it): `with_speed_input`. The policy then sees
+    the image and one number; with dirl it starts exactly as the IL actor."""
     max_episode_steps: int = 1500
     """Episodes of the training cars are truncated after this many steps."""
     eval_every_steps: int = 10_000
@@ -199,6 +203,31 @@ class FirstColumns(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return x[:, : self.n]
+
+
+class FeaturesAndSpeed(nn.Module):
+    """[x[:, :n], x[:, c]]: the image features and the speed column of a stored observation."""
+
+    def __init__(self, n: int, speed_column: int):
+        super().__init__()
+        self.n = n
+        self.c = speed_column
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.cat([x[:, : self.n], x[:, self.c : self.c + 1]], dim=1)
+
+
+def with_speed_input(action: ActionNet) -> ActionNet:
+    """An `ActionNet` on (features, speed) that computes exactly what `action` computes on the
+    features: its weights copied, the speed's weights zero (the gradient moves them)."""
+    cfg = action.cfg
+    out = ActionNet(replace(cfg, feature_dim=cfg.feature_dim + 1))
+    with torch.no_grad():
+        out.fc3[0].weight.zero_()
+        out.fc3[0].weight[:, : cfg.feature_dim] = action.fc3[0].weight
+        out.fc3[0].bias.copy_(action.fc3[0].bias)
+        out.heads.load_state_dict(action.heads.state_dict())
+    return out
 
 
 class ILSteering(nn.Module):
@@ -350,6 +379,8 @@ class Learner:
             raise ValueError("il_steering needs algo dirl with the frozen encoder (encoder_lr 0)")
         if not (0 <= cfg.il_steering_margin < 2) or (cfg.il_steering_margin and not cfg.il_steering):
             raise ValueError(f"il_steering_margin must be in [0, 2) and needs il_steering, got {cfg.il_steering_margin}")
+        if cfg.actor_speed and not cfg.critic_sensors:
+            raise ValueError("actor_speed needs critic_sensors (the stored observation then holds the speed)")
         if cfg.critic_sensors:
             if cfg.algo not in FROZEN_ENCODER_ALGOS or cfg.encoder_lr > 0:
                 raise ValueError("critic_sensors needs a frozen encoder: algo dirl (encoder_lr 0), ddpg-features or amddpg")
@@ -360,10 +391,20 @@ class Learner:
         self.stored_dim = cdim
         """Floats a stored observation holds when the ring stores features."""
         features_of = (lambda: FirstColumns(fdim)) if cfg.critic_sensors else (lambda: None)
+        new_actor = lambda: ActionNet(cfg.net)  # noqa: E731
+        if cfg.actor_speed:
+            speed_column = fdim + list(CRITIC_SENSORS).index("speedX")
+            features_of = lambda: FeaturesAndSpeed(fdim, speed_column)  # noqa: E731
+            new_actor = lambda: ActionNet(replace(cfg.net, feature_dim=fdim + 1))  # noqa: E731
         if cfg.algo == "dirl":
             actor = copy.deepcopy(il_net.action)
+            if cfg.actor_speed:
+                actor = with_speed_input(actor)
             if cfg.il_steering:
-                actor = ILSteering(copy.deepcopy(il_net.action), actor, cfg.il_steering_margin)
+                il_actor = copy.deepcopy(il_net.action)
+                if cfg.actor_speed:  # the IL actor reads the features alone
+                    il_actor = nn.Sequential(FirstColumns(fdim), il_actor)
+                actor = ILSteering(il_actor, actor, cfg.il_steering_margin)
             actor_encoder = features_of()
             if cfg.encoder_lr > 0:
                 # Fine-tune a copy of the encoder with the actor (the frozen one still feeds the
@@ -386,9 +427,9 @@ class Learner:
                 self.agents[0].critic_encoder_target = copy.deepcopy(il_net.perception).requires_grad_(False)
                 self.agents[0].critic_opt = torch.optim.Adam(a.critic_parameters(), lr=cfg.critic_lr)
         elif cfg.algo == "ddpg-features":
-            self.agents = [ActorCritic(cfg, cdim, actor_encoder=features_of())]
+            self.agents = [ActorCritic(cfg, cdim, actor=new_actor(), actor_encoder=features_of())]
         elif cfg.algo == "amddpg":
-            self.agents = [ActorCritic(cfg, cdim, actor_encoder=features_of()) for _ in range(cfg.amddpg_k)]
+            self.agents = [ActorCritic(cfg, cdim, actor=new_actor(), actor_encoder=features_of()) for _ in range(cfg.amddpg_k)]
         elif cfg.pixel_encoder == "shared":  # ddpg from pixels
             self.agents = [ActorCritic(cfg, fdim, critic_encoder=PerceptionNet(cfg.net), shared_encoder=True)]
         else:
@@ -432,6 +473,8 @@ class Learner:
 
     def policy(self) -> Callable[[dict], np.ndarray]:
         """The aggregated deterministic policy on raw observations, for evaluation."""
+        if self.cfg.actor_speed:
+            return lambda obs: self.act(self.encode(obs["image"], obs["sensors"])).astype(np.float32)
         return lambda obs: self.act(self.encode(obs["image"])).astype(np.float32)  # the actor reads no sensors
 
     def update(self, ring, updates_done: int) -> dict[str, float]:

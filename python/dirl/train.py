@@ -73,12 +73,18 @@ class TrainConfig:
     ou_sigma: str = field(default="0.3,0.1,0.05", metadata={"help": "sigmas of the OU exploration noise of steer, throttle and brake "
                                                                "(the literature's by default; the stationary spread of each is "
                                                                "sigma / sqrt(2 theta), thetas 0.6, 1, 1)"})
+    ou_theta: str = field(default="0.6,1,1", metadata={"help": "mean-reversion rates (1/s) of the OU exploration noise of steer, "
+                                                        "throttle and brake (the literature's by default; each dimension's noise "
+                                                        "stays correlated for about 1 / theta s)"})
     actor_lr: float = field(default=1e-4, metadata={"help": "actor learning rate"})
     reward_scale: float = field(default=1.0, metadata={"help": "the learner's rewards are the env's times this (logs keep the env's)"})
     tau: float = field(default=0.005, metadata={"help": "soft target update rate (DDPGConfig keeps the literature's 0.001)"})
     critic_sensors: bool = field(default=False, metadata={"help": "dirl, ddpg-features, amddpg: asymmetric actor-critic, the critic "
                                                           "also sees the true state (speed, angle, trackPos, d1, range finders); "
                                                           "the actor, and so the policy, still sees only the image"})
+    actor_speed: bool = field(default=False, metadata={"help": "with --critic-sensors: the actor also reads the car's speed "
+                                                        "(speedX, a speedometer); the policy then sees the image and the "
+                                                        "speed (dirl: it starts as the IL actor, the speed's weights zero)"})
     twin_q: bool = field(default=False, metadata={"help": "TD3's clipped double Q (two critics, the smaller target)"})
     target_noise: float = field(default=0.0, metadata={"help": "TD3's target policy smoothing noise (0: off)"})
     pixel_encoder: str = field(default="shared", metadata={"help": "ddpg: shared (one encoder trained by the critic, DrQ-v2's form) or separate (actor and critic each their own)"})
@@ -177,6 +183,8 @@ def validate(cfg: TrainConfig) -> None:
         raise SystemExit(f"--action-repeat must be in 1..100, got {cfg.action_repeat}")
     if cfg.critic_sensors and (cfg.algo not in FROZEN_ENCODER_ALGOS or cfg.encoder_lr > 0):
         raise SystemExit("--critic-sensors needs a frozen encoder: --algo dirl (without --encoder-lr), ddpg-features or amddpg")
+    if cfg.actor_speed and not cfg.critic_sensors:
+        raise SystemExit("--actor-speed needs --critic-sensors")
     if cfg.il_steering and (cfg.algo != "dirl" or cfg.encoder_lr > 0):
         raise SystemExit("--il-steering needs --algo dirl without --encoder-lr")
     if not (math.isfinite(cfg.il_steering_margin) and 0 <= cfg.il_steering_margin < 2) or (cfg.il_steering_margin and not cfg.il_steering):
@@ -189,6 +197,7 @@ def validate(cfg: TrainConfig) -> None:
         raise SystemExit(f"--il-slow-share must be in [0, 1], got {cfg.il_slow_share}")
     ou_means(cfg)
     ou_sigmas(cfg)
+    ou_thetas(cfg)
     anchor_dims(cfg)
 
 
@@ -219,6 +228,14 @@ def ou_means(cfg: TrainConfig) -> tuple[float, float, float]:
 def ou_sigmas(cfg: TrainConfig) -> tuple[float, float, float]:
     """`--ou-sigma` as three finite floats >= 0."""
     return _three_floats(cfg.ou_sigma, "--ou-sigma", low=0.0)
+
+
+def ou_thetas(cfg: TrainConfig) -> tuple[float, float, float]:
+    """`--ou-theta` as three finite floats > 0 (theta 0 would be a random walk)."""
+    thetas = _three_floats(cfg.ou_theta, "--ou-theta", low=0.0)
+    if min(thetas) <= 0:
+        raise SystemExit(f"--ou-theta must be three numbers > 0, got {cfg.ou_theta!r}")
+    return thetas
 
 
 class Bar:
@@ -327,8 +344,10 @@ def ddpg_config(cfg: TrainConfig):
                       noise_start=noise, noise_end=0.1 * noise, actor_lr=cfg.actor_lr, pixel_encoder=cfg.pixel_encoder,
                       eval_every_steps=cfg.eval_every, reward_scale=cfg.reward_scale, il_anchor=cfg.il_anchor,
                       tau=cfg.tau, twin_q=cfg.twin_q, target_noise=cfg.target_noise, ou_mu=ou_means(cfg), ou_sigma=ou_sigmas(cfg),
+                      ou_theta=ou_thetas(cfg),
                       il_anchor_dims=anchor_dims(cfg), il_steering=cfg.il_steering, il_steering_margin=cfg.il_steering_margin, n_step=cfg.n_step,
-                      action_repeat=cfg.action_repeat, critic_sensors=cfg.critic_sensors)
+                      action_repeat=cfg.action_repeat, critic_sensors=cfg.critic_sensors,
+                      actor_speed=cfg.actor_speed)
     if cfg.quick:
         # Episodes of 100 steps, so that some finish (and the learning curve has points) in 600.
         dcfg = dataclasses.replace(dcfg, warmup_steps=100, buffer_size=5000, max_episode_steps=100)
