@@ -298,7 +298,15 @@ def test_the_exploration_noise_default_depends_on_the_actor_initialisation():
 
 def test_ou_means_sigmas_thetas_and_anchor_dims_are_configurable_and_checked():
     from dirl.ddpg import DDPGConfig
-    from dirl.train import TrainConfig, anchor_dims, ddpg_config, ou_means, ou_sigmas, ou_thetas, parse_args
+    from dirl.train import (
+        TrainConfig,
+        anchor_dims,
+        ddpg_config,
+        ou_means,
+        ou_sigmas,
+        ou_thetas,
+        parse_args,
+    )
 
     assert ou_means(TrainConfig()) == DDPGConfig().ou_mu  # the literature's by default
     assert ou_means(parse_args(["--ou-mu", "0,0,0"])) == (0.0, 0.0, 0.0)

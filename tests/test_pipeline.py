@@ -210,6 +210,36 @@ def test_a_test_drive_with_action_repeat_counts_actions_and_times_the_drive_in_2
     assert four["return_50"] == pytest.approx(one["return_200"], rel=0.03)
 
 
+def test_drives_from_many_starts_share_their_starts_and_stop_counting_at_a_failure():
+    from dirl.yardstick import drive_from_starts
+
+    names = list(dirl.SENSOR_NAMES)
+    i_angle, i_pos = names.index("angle"), names.index("trackPos")
+
+    def hold_axis(obs, env):
+        s = obs["sensors"]
+        return np.stack([np.clip(2 * s[:, i_angle] - 0.3 * s[:, i_pos], -1, 1), np.full(len(s), 0.5),
+                         np.zeros(len(s))], axis=1).astype(np.float32)
+
+    def hard_left(obs, env):
+        return np.tile(np.array([[1.0, 1.0, 0.0]], np.float32), (len(obs["sensors"]), 1))
+
+    kw = dict(image_size=(32, 32), action_repeat=4)
+    a = drive_from_starts("dirl-speedway", 6, 40, hold_axis, **kw)
+    b = drive_from_starts("dirl-speedway", 6, 40, hold_axis, **kw)
+    other = drive_from_starts("dirl-speedway", 6, 40, hold_axis, seed=1, **kw)
+    np.testing.assert_array_equal(a["return"], b["return"])  # deterministic, start by start
+    assert len(np.unique(np.round(a["start_m"]))) == 6 and not np.allclose(a["start_m"], other["start_m"])
+    assert not a["failed"].any() and (a["return"] > 0).all()
+    # Off the road within 40 actions: a failed car's return is the same after 80 (its resets do not count).
+    short = drive_from_starts("dirl-speedway", 6, 40, hard_left, **kw)
+    long = drive_from_starts("dirl-speedway", 6, 80, hard_left, **kw)
+    assert short["failed"].all()
+    np.testing.assert_array_equal(short["return"], long["return"])
+    with pytest.raises(ValueError, match="starts"):
+        drive_from_starts("dirl-speedway", 0, 40, hold_axis)
+
+
 def test_the_eq7_yardstick_driver_holds_eq7s_curve_speed():
     """The hand-written eq7 driver (dirl.yardstick) on dirl-speedway: no failure, ~50 km/h in
     curves, much faster on straights; its planned speed at 50 m is the braking profile's."""
@@ -247,6 +277,9 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     summary = json.loads((run / "summary.json").read_text())
     # The final policy and the one of the best greedy test drive (rl/best.pt).
     assert {r["policy"] for r in summary["evaluation"]} == {"il", "dirl", "dirl-best"}
+    # Each also from --eval-starts (2 in --quick) random points: the IL policy earns there.
+    il_row = next(r for r in summary["evaluation"] if r["policy"] == "il")
+    assert il_row["return (300 steps, random starts)"] > 0 and "random starts" in (run / "report.md").read_text()
     assert summary["rl"]["env_steps"] >= 600
     # Greedy test drives before learning and every --eval-every (300 in --quick) env steps.
     tests = summary["rl"]["tests"]
@@ -362,6 +395,7 @@ def test_experiments_paper_quick_writes_every_plot_and_table(tmp_path, shared_tr
         assert claim in md
     # Beside the 300-step ratios: the eq7 plan steered by each track's IL policy, as a ratio too.
     assert md.count("the eq7 plan with IL's steering: ") == 3
+    assert md.count("from random starts: ") == 3  # and DIRL against IL from the runs' random starts
     for png in ("learning_curves_g-track-1.png", "learning_curves_dirl-technical.png", "il_vs_dirl_return_300.png",
                 "trajectories_il_vs_dirl.png", "speed_map_dirl.png"):
         assert (tmp_path / png).is_file(), png

@@ -9,7 +9,8 @@ track and seed is trained and shared by IL, DIRL and AMDDPG; each RL run has 20,
 unless `--steps` (about 90 minutes in all on 2 CPU cores). Writes `experiment.md` with the
 figures, the Table 7 analogue and, beside each of the paper's claims, what this run measured
 (beside each 300-step ratio, that of `dirl.yardstick`'s eq7 plan steered by the IL policy: what
-keeping the IL steering leaves to the speed).
+keeping the IL steering leaves to the speed; and DIRL's ratio over the runs' 300-step drives
+from random points of the track, `dirl.train --eval-starts`: the start line is one stretch).
 `--dirl-config FILE` (e.g. configs/dirl-speed.toml) gives the DIRL runs `dirl.train` settings;
 of those, the ones that change what a step is or the shared IL stage (`SHARED_BY_ALL_RUNS`:
 action repeat, the IL stage's affordances and slower curves) go to every run, so that IL, DDPG,
@@ -140,6 +141,9 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
         notes.append("In brackets beside the 300-step ratios: `dirl.yardstick`'s eq7 plan (50 km/h in curves, braking "
                      "at 8 m/s^2) steered by the IL policy, against the IL policy: what a DIRL actor that keeps the IL "
                      "steering earns by its speed alone if it drives that plan (docs/learning.md, session 9).")
+    notes.append("\"From random starts\": the same ratio of the mean 300-step returns from the runs' random start "
+                 "points (`dirl.train --eval-starts`, the same points for every run): every other figure is one drive "
+                 "from the start line, one stretch of the track (docs/learning.md, session 10).")
     return write_experiment_report(out, tracks, seeds, results, wall, notes, plans)
 
 
@@ -188,11 +192,12 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
         if reward == "eq7" and seed == 0 and episodes:
             curves.setdefault(track, {})[algo] = episodes
         if reward == "eq7" and algo in ("il", "dirl"):
-            for h in (300, 3000):
+            for h, col in ((300, "return (300 steps)"), (3000, "return (3000 steps)"),
+                           ("starts", "return (300 steps, random starts)")):
                 r300.setdefault(h, {}).setdefault(track_label(track), {}).setdefault(algo, []).append(
-                    ev.get(f"return ({h} steps)", np.nan))
-    r300m, r3000m = ({t: {p: float(np.nanmean(v)) for p, v in d.items()} for t, d in r300.get(h, {}).items()}
-                     for h in (300, 3000))
+                    ev.get(col, np.nan))
+    r300m, r3000m, starts_m = ({t: {p: float(np.nanmean(v)) for p, v in d.items() if not np.isnan(v).all()}
+                                for t, d in r300.get(h, {}).items()} for h in (300, 3000, "starts"))
     plots = []
     for track, c in curves.items():
         plots.append(plot_learning_curves(c, out / f"learning_curves_{track_label(track)}.png",
@@ -216,7 +221,7 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: d
     for (_seed, track), ret in (plans or {}).items():
         plan_means.setdefault(track_label(track), []).append(ret)
     claims = paper_claims(results, tracks, lap_eps, r300m, r3000m,
-                          {t: float(np.mean(v)) for t, v in plan_means.items()})
+                          {t: float(np.mean(v)) for t, v in plan_means.items()}, starts_m)
     cols = ["seed", "track", "algorithm", "training episodes", "first lap after episodes", "test steps",
             "total reward", "return (300 steps)", "return (3000 steps)", "lap time (s)", "avg speed (km/h)",
             "track completed"]
@@ -241,13 +246,19 @@ def _ratios(means: dict, tracks: list[str]) -> list[tuple[str, float]]:
     return ratios
 
 
-def paper_claims(results, tracks, lap_eps, r300m, r3000m, plan_means: dict | None = None) -> list[dict]:
+def paper_claims(results, tracks, lap_eps, r300m, r3000m, plan_means: dict | None = None,
+                 starts_m: dict | None = None) -> list[dict]:
+    """`plan_means`: track -> the IL-steered eq7 plan's 300-step return; `starts_m`: track ->
+    policy -> mean 300-step return from the random starts; both shown beside the 300-step ratios."""
     claims = []
     for h, means, note in ((300, r300m, ""), (3000, r3000m, " (dirl's longer horizon, not the paper's)")):
         ratios = _ratios(means, tracks)
         plan_ratios = _ratios({t: {"il": means[t]["il"], "dirl": plan_means[t]} for t in (plan_means or {})
                                if "il" in means.get(t, {})}, tracks) if h == 300 else []
         context = {t: f" (the eq7 plan with IL's steering: {r:.2f}x)" for t, r in plan_ratios}
+        if h == 300:
+            for t, r in _ratios(starts_m or {}, tracks):
+                context[t] = context.get(t, "") + f" (from random starts: {r:.2f}x)"
         claims.append({"claim": f"DIRL's return over {h} steps is 30-60 % above IL's on each map{note}",
                        "measured": ", ".join(f"{t}: {r:.2f}x{context.get(t, '')}" for t, r in ratios) or "n/a",
                        "holds": "yes" if ratios and all(r >= 1.3 for _, r in ratios) else "no"})

@@ -57,6 +57,9 @@ class TrainConfig:
     il_checkpoint: str = field(default="", metadata={"help": "reuse a trained IL stage (il.pt)"})
     eval_tracks: str = field(default="", metadata={"help": "comma-separated tracks to test on besides the training track"})
     eval_steps: int = field(default=6000, metadata={"help": "longest test episode (steps)"})
+    eval_starts: int = field(default=32, metadata={"help": "the final evaluation also drives each policy from this many random "
+                                                   "points of the track (the same for every run; 300 steps each) and "
+                                                   "reports their mean return (0: none)"})
     eval_every: int = field(default=10_000, metadata={"help": "a greedy test drive every this many RL env steps, and one before learning (0: none)"})
     critic_warmup: int = field(default=4000, metadata={"help": "critic-only updates before the actor learns (0: none)"})
     encoder_lr: float = field(default=0.0, metadata={"help": "fine-tune the IL encoder at this rate (0: frozen)"})
@@ -102,7 +105,7 @@ class TrainConfig:
     eval_il: bool = field(default=True, metadata={"help": "also test the IL policy (for IL-vs-RL comparisons)"})
 
 
-QUICK = {"il_labels": 256, "dagger_rounds": 1, "il_epochs": 2, "steps": 600, "eval_steps": 300, "eval_every": 300,
+QUICK = {"il_labels": 256, "dagger_rounds": 1, "il_epochs": 2, "steps": 600, "eval_steps": 300, "eval_every": 300, "eval_starts": 2,
          "critic_warmup": 100}
 
 
@@ -173,6 +176,8 @@ def validate(cfg: TrainConfig) -> None:
     for name in ("il_labels", "num_envs", "eval_steps"):
         if getattr(cfg, name) < 1:
             raise SystemExit(f"--{name.replace('_', '-')} must be at least 1")
+    if cfg.eval_starts < 0:
+        raise SystemExit(f"--eval-starts must be at least 0, got {cfg.eval_starts}")
     from dirl.ddpg import FROZEN_ENCODER_ALGOS, PIXEL_ENCODERS
 
     if cfg.pixel_encoder not in PIXEL_ENCODERS:
@@ -468,8 +473,16 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     return res, interrupted["flag"]
 
 
+#: Seed of the random start points of the final evaluation: the same points for every run.
+EVAL_STARTS_SEED = 0
+
+
 def evaluate_stage(cfg: TrainConfig, run: Path, policies: dict, bar: Bar) -> dict:
+    """Each policy's test drive from the start line (`evaluate_policy`) and, with `eval_starts`,
+    its mean 300-step return from that many random points (`dirl.yardstick.drive_from_starts`)
+    as `return_300_starts` (a failed drive counts up to its failure; `fails_starts` of them)."""
     from dirl.il import evaluate_policy
+    from dirl.yardstick import drive_from_starts
 
     tracks = [cfg.track] + [t for t in cfg.eval_tracks.split(",") if t.strip()]
     results = {}
@@ -477,6 +490,10 @@ def evaluate_stage(cfg: TrainConfig, run: Path, policies: dict, bar: Bar) -> dic
         for name, pol in policies.items():
             bar.log(f"[eval] {name} on {t}")
             ev = evaluate_policy(pol, t, cfg.reward, cfg.eval_steps, cfg.seed, laps=1, action_repeat=cfg.action_repeat)
+            if cfg.eval_starts:
+                starts = drive_from_starts(t, cfg.eval_starts, 300, lambda obs, env, pol=pol: pol(obs),
+                                           cfg.action_repeat, cfg.reward, EVAL_STARTS_SEED)
+                ev |= {"return_300_starts": float(starts["return"].mean()), "fails_starts": int(starts["failed"].sum())}
             results[(t, name)] = ev
     return results
 
@@ -523,6 +540,8 @@ def write_report(cfg: TrainConfig, run: Path, il_rounds, rl_res, evals, wall: di
         rows.append({"track": t, "policy": name, "training episodes": len(rl_res["episodes"]) if (rl_res and name != "il") else 0,
                      "test steps": ev["steps"], "total reward": ev["return"], "return (300 steps)": ev["return_300"],
                      "return (3000 steps)": ev["return_3000"],
+                     "return (300 steps, random starts)": ev.get("return_300_starts", float("nan")),
+                     "failures (random starts)": ev.get("fails_starts", 0),
                      "distance (m)": ev["distance_m"], "lap time (s)": ev["lap_time_s"],
                      "avg speed (km/h)": ev["avg_speed_kmh"], "mean abs(trackPos)": ev["mean_abs_trackpos"],
                      "km/h in curves": ev["speed_curves_kmh"], "km/h on straights": ev["speed_straights_kmh"],
@@ -550,13 +569,18 @@ def write_report(cfg: TrainConfig, run: Path, il_rounds, rl_res, evals, wall: di
     np.savez(run / "trajectories.npz", **{name: ev["trajectory"] for (t, name), ev in evals.items() if t == cfg.track})
     save_json(run / "eval.json", {f"{t}|{n}": {k: v for k, v in ev.items() if k != "trajectory"} for (t, n), ev in evals.items()})
     cols = ["track", "policy", "training episodes", "test steps", "total reward", "return (300 steps)",
-            "return (3000 steps)", "distance (m)", "lap time (s)", "avg speed (km/h)", "mean abs(trackPos)",
+            "return (3000 steps)", *(["return (300 steps, random starts)", "failures (random starts)"] if cfg.eval_starts else []),
+            "distance (m)", "lap time (s)", "avg speed (km/h)", "mean abs(trackPos)",
             "km/h in curves", "km/h on straights", "abs(trackPos) in curves", "track completed"]
     md = [f"# {cfg.algo} on {cfg.track} (reward {cfg.reward}, seed {cfg.seed})", ""]
     if cfg.action_repeat > 1:
         md += [f"Action repeat {cfg.action_repeat}: a step is one action held for {cfg.action_repeat} x 20 ms; "
                "every step count and the 300- and 3000-step returns count actions.", ""]
     md += ["## Test episodes (the paper's Table 7)", "", table(rows, cols), ""]
+    if cfg.eval_starts:
+        md += [f"Random starts: the mean 300-step return of {cfg.eval_starts} drives from random points of the track "
+               "(on the axis, at rest; the same points for every run), each counted up to its failure; every other "
+               "figure is the one test drive from the start line.", ""]
     if il_rounds:
         md += ["## IL rounds (DAgger)", "", table(il_rounds, ["round", "beta", "labels", "loss", "eval_distance_m",
                                                                "eval_laps", "eval_lap_time_s", "eval_mean_abs_trackpos",

@@ -78,3 +78,27 @@ def drive(track: str | dirl.Track, steps: int, act: Act, action_repeat: int = 1,
             failed = True
             break
     return {"rewards": np.array(rewards), "failed": failed, "states": np.array(states, np.float32).reshape(-1, 3)}
+
+
+def drive_from_starts(track: str | dirl.Track, starts: int, steps: int, act: Act, action_repeat: int = 1,
+                      reward: str = "eq7", seed: int = 0, image_size=(64, 64)) -> dict:
+    """`starts` cars, each from its own random point of the track (on the axis, at rest; the
+    points depend on the track and `seed` only), driven together by `act` (with images) for `steps` actions
+    of `action_repeat` control steps. A car's return stops at its first failure (the penalty
+    included). Returns per car `return`, `failed` and `start_m` (distance from the start line):
+    the same starts for every driver with the same seed, so two drivers compare start by start.
+    (`drive` and every test drive start at the start line: one sample of a chaotic system, in
+    which actions that differ by 1e-7 changed a 300-action return by 0.7%.)"""
+    if starts < 1 or steps < 1:
+        raise ValueError(f"starts and steps must be at least 1, got {starts} and {steps}")
+    env = dirl.VecEnv(track, num_envs=starts, seed=seed, reward=reward, max_steps=(steps + 1) * action_repeat,
+                      image=True, image_size=image_size, action_repeat=action_repeat, random_start=True, perturb=0.0)
+    obs, _ = env.reset(seed=seed)
+    start_m = obs["sensors"][:, env.sensor_names.index("distFromStart")].astype(np.float64)
+    returns = np.zeros(starts)
+    failed = np.zeros(starts, bool)
+    for _ in range(steps):
+        obs, r, term, _, _ = env.step(act(obs, env))
+        returns += np.where(failed, 0.0, r)  # a failed car's next step is its reset: not counted
+        failed |= term
+    return {"return": returns, "failed": failed, "start_m": start_m}
