@@ -83,6 +83,18 @@ def test_an_asymmetric_critic_sees_the_sensors_and_the_actor_does_not(algo):
         Learner(DDPGConfig(algo="ddpg", critic_sensors=True), None, torch.device("cpu"))
 
 
+def learn_from_one_batch(learner: Learner, stored: np.ndarray, seed: int, updates: int = 20) -> None:
+    """`updates` updates (actor included) from a ring holding `stored` once, with random actions
+    and rewards of the size eq7 pays."""
+    n = len(stored)
+    ring = dirl.ReplayRing(64, learner.obs_shape, np.float32, seed=0)
+    rng = np.random.default_rng(seed)
+    ring.add_batch(stored, rng.random((n, 3), dtype=np.float32), rng.standard_normal(n).astype(np.float32) * 100,
+                   np.zeros(n, bool), np.zeros(n, bool), stored)
+    for _ in range(updates):
+        learner.update(ring, updates_done=10**6)
+
+
 def test_il_steering_keeps_the_il_policys_steering_and_learns_the_speed():
     torch.manual_seed(0)
     il = ILNet()
@@ -90,12 +102,7 @@ def test_il_steering_keeps_the_il_policys_steering_and_learns_the_speed():
     learner = Learner(cfg, il, torch.device("cpu"))
     x = torch.randint(0, 255, (8, 3, 64, 64), dtype=torch.uint8)
     stored = learner.encode(x.numpy())
-    ring = dirl.ReplayRing(64, learner.obs_shape, np.float32, seed=0)
-    rng = np.random.default_rng(0)
-    ring.add_batch(stored, rng.random((8, 3), dtype=np.float32), rng.standard_normal(8).astype(np.float32) * 100,
-                   np.zeros(8, bool), np.zeros(8, bool), stored)
-    for _ in range(20):
-        learner.update(ring, updates_done=10**6)
+    learn_from_one_batch(learner, stored, seed=0)
     with torch.no_grad():
         il_a = il(x).numpy()
     a = learner.act(stored)
@@ -140,12 +147,7 @@ def test_an_actor_with_the_speed_reads_it_and_starts_as_the_il_actor(algo):
     if algo == "dirl":  # the speed's weights start at zero: the IL actor's actions
         with torch.no_grad():
             np.testing.assert_allclose(learner.act(stored), il(images).numpy(), atol=1e-6)
-    ring = dirl.ReplayRing(64, learner.obs_shape, np.float32, seed=0)
-    rng = np.random.default_rng(1)
-    ring.add_batch(stored, rng.random((8, 3), dtype=np.float32), rng.standard_normal(8).astype(np.float32) * 100,
-                   np.zeros(8, bool), np.zeros(8, bool), stored)
-    for _ in range(20):
-        learner.update(ring, updates_done=10**6)
+    learn_from_one_batch(learner, stored, seed=1)
     # The actor now depends on the speed column and on no other sensor; the policy feeds it.
     faster, other = stored.copy(), stored.copy()
     faster[:, fdim + list(CRITIC_SENSORS).index("speedX")] += 1.0
