@@ -11,25 +11,16 @@ which actions go with which states (tiny exploration) gives gradients of one sig
 """
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
-
 import numpy as np
 import torch
 
 import dirl
-from dirl.train import load_run_learner
+from dirl.il import eq7_zones
+from dirl.train import dirl_run_from_command_line
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("run", type=Path)
-    p.add_argument("--checkpoint", type=Path, default=None, help="default <run>/rl/latest.pt")
-    p.add_argument("--steps", type=int, default=300, help="actions of the drive")
-    args = p.parse_args()
-    learner, il, cfg = load_run_learner(args.run, args.checkpoint)
-    if cfg.algo != "dirl":
-        raise SystemExit(f"{args.run}: algo {cfg.algo}; this reads dirl runs (their IL policy drives)")
+    args, learner, il, cfg = dirl_run_from_command_line(__doc__.splitlines()[0], "actions of the drive")
     agent = learner.agents[0]
     env = dirl.VecEnv(cfg.track, num_envs=1, seed=0, reward=cfg.reward, action_repeat=cfg.action_repeat,
                       max_steps=10**6)
@@ -51,8 +42,9 @@ def main() -> None:
     print(f"{args.run.name} ({cfg.reward}), {len(r)} states of the IL policy's drive")
     print("| zone | states | km/h | Q | dQ/dsteer | dQ/dthrottle | dQ/dbrake | share dQ/dthrottle < 0 | actor throttle | actor brake |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for name, m in (("curve (d1 <= 10)", r[:, 1] <= 10), ("approach (10-50)", (r[:, 1] > 10) & (r[:, 1] <= 50)),
-                    ("straight (> 50)", r[:, 1] > 50)):
+    zones = eq7_zones(r[:, 1])
+    for name, m in (("curve (d1 <= 10)", zones["curve"]), ("approach (10-50)", zones["approach"]),
+                    ("straight (> 50)", zones["straight"])):
         if m.any():
             z = r[m].mean(0)
             print(f"| {name} | {m.sum()} | {z[0]:.1f} | {z[2]:,.0f} | {z[3]:.0f} | {z[4]:.0f} | {z[5]:.0f} | "

@@ -15,6 +15,7 @@ the run's per-start ratios and the failures.
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 import numpy as np
@@ -36,7 +37,14 @@ def main() -> None:
           "fails: IL, run, plan")
     print(f"{'run':40s} {'IL':>8s} {'run':>8s} {'x IL':>6s} {'median':>6s} {'plan, IL steering':>18s}  fails")
     for run in args.runs:
-        learner, il, cfg = load_run_learner(run, run / "rl" / args.checkpoint_name)
+        checkpoint = run / "rl" / args.checkpoint_name
+        if not (run / "config.json").is_file() or not checkpoint.is_file():
+            print(f"{run.name[-40:]:40s} skipped: not an RL run folder of dirl.train with {checkpoint.relative_to(run)}")
+            continue
+        if json.loads((run / "config.json").read_text()).get("algo") == "ddpg":
+            print(f"{run.name[-40:]:40s} skipped: a ddpg run has no IL policy to compare with")
+            continue
+        learner, il, cfg = load_run_learner(run, checkpoint)
         policy = learner.policy()
         drivers = {
             "il": lambda obs, env, il=il: il(torch.from_numpy(obs["image"])).numpy(),

@@ -12,18 +12,15 @@ the action starts) the actions spent there, the return earned there and the mean
 """
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import torch
 
 import dirl
-from dirl.train import TrainConfig, load_run_learner
+from dirl.il import ZONE_NAMES, eq7_zones
+from dirl.train import TrainConfig, dirl_run_from_command_line
 from dirl.yardstick import plan_with_steering
-
-ZONES = {"straight": lambda d1: d1 > 50, "approach": lambda d1: (d1 > 10) & (d1 <= 50), "curve": lambda d1: d1 <= 10}
 
 
 def drive(cfg: TrainConfig, act: Callable[[dict, dirl.VecEnv], np.ndarray], steps: int) -> dict:
@@ -42,21 +39,13 @@ def drive(cfg: TrainConfig, act: Callable[[dict, dirl.VecEnv], np.ndarray], step
             break
     d1, v, r = np.array(rows).T
     out = {"return": r.sum(), "failure": failure}
-    for name, where in ZONES.items():
-        m = where(d1)
+    for name, m in eq7_zones(d1).items():
         out[name] = (int(m.sum()), r[m].sum(), v[m].mean() if m.any() else float("nan"))
     return out
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("run", type=Path)
-    p.add_argument("--checkpoint", type=Path, default=None, help="default <run>/rl/latest.pt")
-    p.add_argument("--steps", type=int, default=300, help="actions of each drive")
-    args = p.parse_args()
-    learner, il, cfg = load_run_learner(args.run, args.checkpoint)
-    if cfg.algo != "dirl":
-        raise SystemExit(f"{args.run}: algo {cfg.algo}; this reads dirl runs")
+    args, learner, il, cfg = dirl_run_from_command_line(__doc__.splitlines()[0], "actions of each drive")
     run_policy = learner.policy()
     policies = {
         "IL": lambda obs, env: il(torch.from_numpy(obs["image"])).detach().numpy(),
@@ -65,11 +54,11 @@ def main() -> None:
         "  IL steering": plan_with_steering(il),
     }
     print(f"{args.run.name} ({cfg.reward}, action repeat {cfg.action_repeat}), first {args.steps} actions")
-    print(f"{'policy':14s} {'return':>9s}  " + "  ".join(f"{z + ' (actions, return, km/h)':>36s}" for z in ZONES))
+    print(f"{'policy':14s} {'return':>9s}  " + "  ".join(f"{z + ' (actions, return, km/h)':>36s}" for z in ZONE_NAMES))
     for name, act in policies.items():
         with torch.no_grad():
             d = drive(cfg, act, args.steps)
-        zones = "  ".join(f"{n:>12d} {r:>12,.0f} {v:>9.1f}" for n, r, v in (d[z] for z in ZONES))
+        zones = "  ".join(f"{n:>12d} {r:>12,.0f} {v:>9.1f}" for n, r, v in (d[z] for z in ZONE_NAMES))
         print(f"{name:14s} {d['return']:>9,.0f}  {zones}{'  FAILED: ' + d['failure'] if d['failure'] else ''}")
 
 

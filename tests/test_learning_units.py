@@ -604,3 +604,16 @@ def test_flush_denormals_turns_on_flush_to_zero():
         assert (torch.tensor([1e-39]) * 1.0).item() == 0.0
     finally:  # the flag is process-wide: leave it as the other tests expect it
         torch.set_flush_denormal(False)
+
+
+def test_eq7_zones_split_at_the_simulators_reward_constants():
+    import dirl
+    from dirl.il import ZONE_NAMES, eq7_zones
+
+    assert dirl.REWARD_PARAMS == {"alpha": 50.0, "beta": 200.0, "d_curve": 10.0, "d_approach": 50.0,
+                                  "fail_penalty": -200.0, "limit": 50.0}  # docs/simulator.md
+    zones = eq7_zones(np.array([0.0, 10.0, 10.01, 50.0, 50.01, 200.0]))
+    assert tuple(zones) == ZONE_NAMES
+    assert zones["curve"].tolist() == [True, True, False, False, False, False]
+    assert zones["approach"].tolist() == [False, False, True, True, False, False]
+    assert zones["straight"].tolist() == [False, False, False, False, True, True]

@@ -14,6 +14,7 @@ _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from dirl._core import (  # noqa: E402
     BUILTIN_TRACKS,
     DEFAULT_TRACK,
+    REWARD_PARAMS,
     REWARDS,
     SENSOR_NAMES,
     ReplayRing,
@@ -32,6 +33,7 @@ __all__ = [
     "make_vec",
     "BUILTIN_TRACKS",
     "DEFAULT_TRACK",
+    "REWARD_PARAMS",
     "REWARDS",
     "SENSOR_NAMES",
     "ReplayRing",

@@ -9,6 +9,8 @@ DEFAULT_TRACK: str
 BUILTIN_TRACKS: list[str]
 SENSOR_NAMES: list[str]
 REWARDS: list[str]
+REWARD_PARAMS: dict[str, float]
+"""The constants of every env's rewards: alpha, beta (km/h), d_curve, d_approach (m), fail_penalty, limit."""
 
 class TrackError(ValueError):
     """A track file or name that could not be loaded (the message names file and segment)."""

@@ -49,8 +49,10 @@ def _quiet(stage: str, stats: dict) -> None:
     pass
 
 
-#: d1 (m) at or below which a car is in a curve (eq7's d_curve; curve_stats and the slower curves).
-CURVE_D1 = 10.0
+#: d1 (m) at or below which a car is in a curve, and above which it is on a straight: eq7's
+#: d_curve and d_approach (the simulator's constants; curve_stats and the slower curves).
+CURVE_D1 = dirl.REWARD_PARAMS["d_curve"]
+STRAIGHT_D1 = dirl.REWARD_PARAMS["d_approach"]
 
 #: What the affordance head predicts: sensor -> (cap, scale); target = clip(s, -cap, cap) * scale,
 #: each of order 1 (d1 in [0, 2]; speed 1.5 at 150 km/h). d1 is capped at 100 m: eq7 treats every d1 beyond 50 m alike.
@@ -244,6 +246,16 @@ full-throttle acceleration, which any policy that presses the throttle gets (see
 docs/learning.md); 60 s include the curves."""
 
 
+#: eq7's zones, in the order `eq7_zones` returns them.
+ZONE_NAMES = ("straight", "approach", "curve")
+
+
+def eq7_zones(d1: np.ndarray) -> dict[str, np.ndarray]:
+    """Masks of eq7's zones for distances `d1` (m) to the next curve: straight (d1 > 50 m),
+    approach (10 < d1 <= 50 m) and curve (d1 <= 10 m), the simulator's d_approach and d_curve."""
+    return {"straight": d1 > STRAIGHT_D1, "approach": (d1 > CURVE_D1) & (d1 <= STRAIGHT_D1), "curve": d1 <= CURVE_D1}
+
+
 def curve_stats(traj: np.ndarray) -> dict:
     """Mean speed (km/h) in curves (d1 <= 10 m) and on straights (d1 > 50 m) and mean |trackPos|
     in curves, from a trajectory of (x, y, speed km/h, trackPos, d1) rows."""
@@ -251,7 +263,8 @@ def curve_stats(traj: np.ndarray) -> dict:
         return {"speed_curves_kmh": float("nan"), "speed_straights_kmh": float("nan"),
                 "abs_trackpos_curves": float("nan")}
     v, pos, d1 = traj[:, 2], np.abs(traj[:, 3]), traj[:, 4]
-    curve, straight = d1 <= CURVE_D1, d1 > 50.0
+    zones = eq7_zones(d1)
+    curve, straight = zones["curve"], zones["straight"]
     mean = lambda x, m: float(x[m].mean()) if m.any() else float("nan")  # noqa: E731
     return {"speed_curves_kmh": mean(v, curve), "speed_straights_kmh": mean(v, straight),
             "abs_trackpos_curves": mean(pos, curve)}

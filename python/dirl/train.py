@@ -377,6 +377,24 @@ def load_run_learner(run: Path, checkpoint: Path | None = None):
     return learner, il_net, cfg
 
 
+def dirl_run_from_command_line(description: str, steps_help: str):
+    """The analysis scripts' command line: a dirl run folder, `--checkpoint` (default
+    `<run>/rl/latest.pt`) and `--steps`. Returns (args, learner, IL net, the run's config)."""
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("run", type=Path)
+    p.add_argument("--checkpoint", type=Path, default=None, help="default <run>/rl/latest.pt")
+    p.add_argument("--steps", type=int, default=300, help=steps_help)
+    args = p.parse_args()
+    config = args.run / "config.json"
+    if not config.is_file():
+        raise SystemExit(f"{args.run}: no config.json; not a run folder of dirl.train")
+    algo = json.loads(config.read_text()).get("algo")
+    if algo != "dirl":
+        raise SystemExit(f"{args.run}: algo {algo}; this reads dirl runs (their IL policy drives)")
+    learner, il, cfg = load_run_learner(args.run, args.checkpoint)
+    return args, learner, il, cfg
+
+
 def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     import dirl
     from dirl.ddpg import train_ddpg

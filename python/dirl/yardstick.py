@@ -25,9 +25,10 @@ Act = Callable[[dict, dirl.VecEnv], np.ndarray]
 
 def target_speed(d1: float, curve_speed: float = 50.0, decel: float = 8.0) -> float:
     """The planned speed (km/h) at `d1` m before the next curve (see the module doc)."""
-    if d1 <= 10:
+    d_curve = dirl.REWARD_PARAMS["d_curve"]
+    if d1 <= d_curve:
         return curve_speed
-    return float(np.sqrt((curve_speed / 3.6) ** 2 + 2 * decel * (d1 - 10)) * 3.6)
+    return float(np.sqrt((curve_speed / 3.6) ** 2 + 2 * decel * (d1 - d_curve)) * 3.6)
 
 
 def eq7_driver_actions(env: dirl.VecEnv, sensors: np.ndarray, curve_speed: float | np.ndarray = 50.0,

@@ -12,7 +12,7 @@ use pyo3::types::{PyDict, PyTuple};
 use dirl_render::batch::render_batch;
 use dirl_render::{BatchRenderer, Camera, RenderConfig};
 use dirl_sim::env::{EnvConfig, EnvInfo, StartMode, DEFAULT_STALL_SPEED_KMH, DEFAULT_STALL_TIME};
-use dirl_sim::reward::RewardKind;
+use dirl_sim::reward::{RewardKind, RewardParams};
 use dirl_sim::sensors::{RANGE_FINDERS, SENSOR_COUNT, SENSOR_NAMES};
 use dirl_sim::track::{self, Track};
 use dirl_sim::vec_env::{StepOutputs, VecEnv};
@@ -522,5 +522,20 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("BUILTIN_TRACKS", track::BUILTIN_TRACKS.to_vec())?;
     m.add("SENSOR_NAMES", SENSOR_NAMES.to_vec())?;
     m.add("REWARDS", RewardKind::NAMES.to_vec())?;
+    // The constants every env's rewards use (docs/simulator.md), so that Python code that splits
+    // a drive into eq7's zones reads them from here rather than restating them.
+    let p = RewardParams::default();
+    let params = PyDict::new(m.py());
+    for (name, value) in [
+        ("alpha", p.alpha),
+        ("beta", p.beta),
+        ("d_curve", p.d_curve),
+        ("d_approach", p.d_approach),
+        ("fail_penalty", p.fail_penalty),
+        ("limit", p.limit),
+    ] {
+        params.set_item(name, value)?;
+    }
+    m.add("REWARD_PARAMS", params)?;
     Ok(())
 }
