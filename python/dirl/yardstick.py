@@ -84,9 +84,9 @@ def drive(track: str | dirl.Track, steps: int, act: Act, action_repeat: int = 1,
 def drive_from_starts(track: str | dirl.Track, starts: int, steps: int, act: Act, action_repeat: int = 1,
                       reward: str = "eq7", seed: int = 0, image_size=(64, 64)) -> dict:
     """`starts` cars, each from its own random point of the track (on the axis, at rest; the
-    points depend on the track and `seed` only), driven together by `act` (with images) for `steps` actions
-    of `action_repeat` control steps. A car's return stops at its first failure (the penalty
-    included). Returns per car `return`, `failed` and `start_m` (distance from the start line):
+    points depend on the track and `seed` only), driven together by `act` (with images) for
+    `steps` actions of `action_repeat` control steps. A car's return stops at its first failure
+    (the penalty included). Returns per car `return`, `failed` and `start_m` (distance from the start line):
     the same starts for every driver with the same seed, so two drivers compare start by start.
     (`drive` and every test drive start at the start line: one sample of a chaotic system, in
     which actions that differ by 1e-7 changed a 300-action return by 0.7%.)"""
