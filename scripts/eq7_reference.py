@@ -24,8 +24,8 @@ import numpy as np
 import torch
 
 import dirl
-from dirl.il import curve_stats, load_il_checkpoint
-from dirl.yardstick import Act, drive, plan_with_steering
+from dirl.il import curve_stats, load_il_checkpoint, net_policy
+from dirl.yardstick import Act, drive, plan_with_steering, policy_driver
 
 
 def floats(text: str) -> list[float]:
@@ -46,7 +46,7 @@ def main() -> None:
     il = load_il_checkpoint(args.il)[0] if args.il else None
     rows: list[tuple[str, Act]] = [(f"expert at {args.expert_speed}", lambda obs, env: env.expert_actions())]
     if il is not None:
-        rows.append(("IL", lambda obs, env: il(torch.from_numpy(obs["image"])).numpy()))
+        rows.append(("IL", policy_driver(net_policy(il, torch.device("cpu")))))
     for cs in args.curve_speed:
         for dec in args.decel:
             rows.append((f"eq7 plan {cs:g} km/h, {dec:g} m/s^2", plan_with_steering(None, cs, dec)))

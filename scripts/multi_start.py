@@ -21,8 +21,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from dirl.il import net_policy
 from dirl.train import load_run_learner
-from dirl.yardstick import drive_from_starts, plan_with_steering
+from dirl.yardstick import drive_from_starts, plan_with_steering, policy_driver
 
 
 def main() -> None:
@@ -45,10 +46,9 @@ def main() -> None:
             print(f"{run.name[-40:]:40s} skipped: a ddpg run has no IL policy to compare with")
             continue
         learner, il, cfg = load_run_learner(run, checkpoint)
-        policy = learner.policy()
         drivers = {
-            "il": lambda obs, env, il=il: il(torch.from_numpy(obs["image"])).numpy(),
-            "run": lambda obs, env, policy=policy: policy(obs),
+            "il": policy_driver(net_policy(il, torch.device("cpu"))),
+            "run": policy_driver(learner.policy()),
             "plan": plan_with_steering(il),
         }
         res = {}

@@ -18,9 +18,9 @@ import numpy as np
 import torch
 
 import dirl
-from dirl.il import ZONE_NAMES, eq7_zones
+from dirl.il import ZONE_NAMES, eq7_zones, net_policy
 from dirl.train import TrainConfig, dirl_run_from_command_line
-from dirl.yardstick import plan_with_steering
+from dirl.yardstick import plan_with_steering, policy_driver
 
 
 def drive(cfg: TrainConfig, act: Callable[[dict, dirl.VecEnv], np.ndarray], steps: int) -> dict:
@@ -46,10 +46,9 @@ def drive(cfg: TrainConfig, act: Callable[[dict, dirl.VecEnv], np.ndarray], step
 
 def main() -> None:
     args, learner, il, cfg = dirl_run_from_command_line(__doc__.splitlines()[0], "actions of each drive")
-    run_policy = learner.policy()
     policies = {
-        "IL": lambda obs, env: il(torch.from_numpy(obs["image"])).detach().numpy(),
-        "DIRL": lambda obs, env: run_policy(obs),
+        "IL": policy_driver(net_policy(il, torch.device("cpu"))),
+        "DIRL": policy_driver(learner.policy()),
         "eq7 reference": plan_with_steering(None),
         "  IL steering": plan_with_steering(il),
     }

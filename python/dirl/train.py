@@ -500,7 +500,7 @@ def evaluate_stage(cfg: TrainConfig, run: Path, policies: dict, bar: Bar) -> dic
     its mean 300-step return from that many random points (`dirl.yardstick.drive_from_starts`)
     as `return_300_starts` (a failed drive counts up to its failure; `fails_starts` of them)."""
     from dirl.il import evaluate_policy
-    from dirl.yardstick import drive_from_starts
+    from dirl.yardstick import drive_from_starts, policy_driver
 
     tracks = [cfg.track] + [t for t in cfg.eval_tracks.split(",") if t.strip()]
     results = {}
@@ -509,7 +509,7 @@ def evaluate_stage(cfg: TrainConfig, run: Path, policies: dict, bar: Bar) -> dic
             bar.log(f"[eval] {name} on {t}")
             ev = evaluate_policy(pol, t, cfg.reward, cfg.eval_steps, cfg.seed, laps=1, action_repeat=cfg.action_repeat)
             if cfg.eval_starts:
-                starts = drive_from_starts(t, cfg.eval_starts, 300, lambda obs, env, pol=pol: pol(obs),
+                starts = drive_from_starts(t, cfg.eval_starts, 300, policy_driver(pol),
                                            cfg.action_repeat, cfg.reward, EVAL_STARTS_SEED)
                 ev |= {"return_300_starts": float(starts["return"].mean()), "fails_starts": int(starts["failed"].sum())}
             results[(t, name)] = ev

@@ -23,6 +23,12 @@ import dirl
 Act = Callable[[dict, dirl.VecEnv], np.ndarray]
 
 
+def policy_driver(policy: Callable[[dict], np.ndarray]) -> Act:
+    """A policy that reads the observation alone (`dirl.il.net_policy`, `Learner.policy`) as a
+    driver for `drive` and `drive_from_starts`."""
+    return lambda obs, env: policy(obs)
+
+
 def target_speed(d1: float, curve_speed: float = 50.0, decel: float = 8.0) -> float:
     """The planned speed (km/h) at `d1` m before the next curve (see the module doc)."""
     d_curve = dirl.REWARD_PARAMS["d_curve"]
@@ -86,8 +92,9 @@ def drive_from_starts(track: str | dirl.Track, starts: int, steps: int, act: Act
     """`starts` cars, each from its own random point of the track (on the axis, at rest; the
     points depend on the track and `seed` only), driven together by `act` (with images) for
     `steps` actions of `action_repeat` control steps. A car's return stops at its first failure
-    (the penalty included). Returns per car `return`, `failed` and `start_m` (distance from the start line):
-    the same starts for every driver with the same seed, so two drivers compare start by start.
+    (the penalty included). Returns per car `return`, `failed` and `start_m` (distance from the
+    start line): the same starts for every driver with the same seed, so two drivers compare
+    start by start.
     (`drive` and every test drive start at the start line: one sample of a chaotic system, in
     which actions that differ by 1e-7 changed a 300-action return by 0.7%.)"""
     if starts < 1 or steps < 1:
