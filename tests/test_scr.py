@@ -385,6 +385,140 @@ def test_client_timeout_and_reconnect(g1, server_factory):
     c.close()
 
 
+def _init(client: Client):
+    client.send_raw(f"{client.ident}(init {' '.join(map(str, client.angles))})".encode())
+
+
+def _assert_silent(client: Client, wait: float = 0.3):
+    """Nothing arrives at `client` within `wait` seconds."""
+    client.sock.settimeout(wait)
+    try:
+        with pytest.raises(socket.timeout):
+            client.recv_raw()
+    finally:
+        client.sock.settimeout(5)
+
+
+def _until(cond, limit: float = 3.0) -> bool:
+    """Polls `cond()` every 10 ms for at most `limit` seconds."""
+    deadline = time.monotonic() + limit
+    while not cond():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
+def test_second_client_cannot_take_a_car_mid_race(g1, server_factory):
+    srv = server_factory(g1)
+    car = srv.cars[0]
+    a, b = Client(srv.ports[0]), Client(srv.ports[0])  # two sockets: two source ports
+    s = a.handshake()
+    states, _ = drive(a, s, 100)
+    before = states[-1]
+    assert before["distRaced"] > 5
+    _init(b)  # mid-race, from another address
+    assert _until(lambda: car.refused == 1)
+    _assert_silent(b)  # no ***identified***, no state
+    assert car.client[1] == a.sock.getsockname()[1] and car.handshakes == 1
+    states, _ = drive(a, before, 50)  # the first client's race goes on where it was
+    assert len(states) == 51
+    assert states[1]["curLapTime"] == pytest.approx(before["curLapTime"] + 0.02)
+    assert states[-1]["distRaced"] > before["distRaced"] + 1
+    dist = [x["distRaced"] for x in states]
+    assert all(later >= earlier - 1e-3 for earlier, later in zip(dist, dist[1:], strict=False))
+    _assert_silent(b, 0.1)  # the states all went to the first client
+    # the same address may re-identify mid-race, as before: a new race for it
+    s = a.handshake()
+    assert s["distRaced"] == 0 and s["curLapTime"] == 0
+    assert car.handshakes == 2 and car.refused == 1
+    a.close()
+    b.close()
+
+
+def test_silent_client_releases_its_car(g1, server_factory):
+    srv = server_factory(g1, client_timeout=0.5)
+    car = srv.cars[0]
+    a, b = Client(srv.ports[0]), Client(srv.ports[0])
+    s = a.handshake()
+    states, _ = drive(a, s, 100)
+    last = time.monotonic()  # the server heard the first client last just before this
+    assert states[-1]["distRaced"] > 5
+    _init(b)  # the first client has just spoken: refused
+    assert _until(lambda: car.refused == 1)
+    _assert_silent(b, 0.05)
+    # the first client falls silent; the second one's datagrams must not keep the car held
+    deadline = time.monotonic() + 3.0
+    while car.client is not None and time.monotonic() < deadline:
+        b.act(accel=1)  # no handshake: ignored
+        time.sleep(0.03)
+    assert car.client is None, "the silent client kept the car"
+    assert time.monotonic() - last > 0.45  # not released before the timeout
+    s = b.handshake()  # the second client takes the car: a fresh race
+    assert s["distRaced"] == 0 and s["speedX"] == pytest.approx(0, abs=0.5)
+    assert car.client[1] == b.sock.getsockname()[1] and car.handshakes == 2
+    states, _ = drive(b, s, 20)
+    assert len(states) == 21
+    a.act(accel=1)  # the first client is no longer served
+    _assert_silent(a)
+    a.close()
+    b.close()
+
+
+def test_handshake_after_the_timeout_takes_the_car_at_once(g1):
+    """An init from another address once the client has been silent past the timeout takes the
+    car even before the run loop noticed the silence (it checks between datagrams); driven
+    by hand on a server that is not running, so no thread can notice first."""
+    srv = scr.serve(g1, port=0, client_timeout=5.0)
+    a, b = Client(srv.ports[0]), Client(srv.ports[0])
+    try:
+        car = srv.cars[0]
+        src = []
+        for c in (a, b):
+            c.send_raw(b"")  # binds the client socket; the server learns its address
+            got = car.recv(1.0)
+            assert got is not None
+            src.append(got[1])
+        sa, sb = src
+        init = f"SCR(init {' '.join(map(str, ANGLES))})"
+        car.handle(init, sa)
+        assert a.recv_raw() == "***identified***" and car.client == sa
+        car.handle(init, sb)  # a has just spoken
+        assert car.client == sa and car.refused == 1 and car.handshakes == 1
+        car.last_heard -= 5.1  # a silent past the timeout
+        car.handle(init, sb)
+        assert car.client == sb and car.handshakes == 2 and car.refused == 1
+        assert b.recv_raw() == "***identified***"
+    finally:
+        srv.close()
+        a.close()
+        b.close()
+
+
+def test_meta_restart_releases_the_car(g1, server_factory):
+    srv = server_factory(g1)
+    car = srv.cars[0]
+    a, b = Client(srv.ports[0]), Client(srv.ports[0], angles=list(range(-90, 91, 10)))
+    s = a.handshake()
+    states, _ = drive(a, s, 100)
+    assert states[-1]["distRaced"] > 5
+    a.act(meta=1)
+    assert a.recv() == "***restart***"
+    s = b.handshake()  # another address takes the car at once
+    assert s["distRaced"] == 0 and s["curLapTime"] == 0
+    assert car.client[1] == b.sock.getsockname()[1] and car.angles == [float(x) for x in b.angles]
+    states, _ = drive(b, s, 50)
+    assert states[-1]["distRaced"] > 1
+    _init(a)  # now the first client is the stranger: refused, and b's race goes on
+    assert _until(lambda: car.refused == 1)
+    _assert_silent(a)
+    states, _ = drive(b, states[-1], 10)
+    assert states[1]["curLapTime"] == pytest.approx(50 * 0.02 + 0.02)
+    assert car.handshakes == 2
+    a.close()
+    b.close()
+
+
 def test_realtime_repeats_last_action(g1, server_factory):
     srv = server_factory(g1, realtime=True)
     c = Client(srv.ports[0])

@@ -181,7 +181,12 @@ class _Race:
 
 
 class _Car:
-    """One car: a UDP socket, its client's state and its VecEnv."""
+    """One car: a UDP socket, its client's state and its VecEnv.
+
+    The car belongs to the client whose `init` it accepted (`client`, an address) until that
+    client is silent for `client_timeout`, sends `meta 1` or the race ends; meanwhile an `init`
+    from any other address is refused (logged, counted in `refused`, not answered), as TORCS's
+    scr_server only listens for a handshake between races."""
 
     def __init__(self, server: ScrServer, index: int, sock: socket.socket):
         self.server, self.index, self.sock = server, index, sock
@@ -199,6 +204,7 @@ class _Car:
         self.finished = False
         self.warnings = 0
         self.handshakes = 0
+        self.refused = 0  # handshakes from other addresses while the car had a client
         self.ticks_total = 0
 
     # ---------------------------------------------------------------- logging
@@ -276,6 +282,10 @@ class _Car:
         )
         self.send(IDENTIFIED)
         self.send(self.message())
+
+    def silent(self) -> bool:
+        """True when the connected client has said nothing for longer than client_timeout."""
+        return time.monotonic() - self.last_heard > self.server.client_timeout
 
     def disconnect(self, why: str) -> None:
         if self.client is not None:
@@ -395,6 +405,16 @@ class _Car:
             self.warn("bad handshake from %s: %s", addr, e)
             return False
         if init is not None:
+            if self.client is not None and addr != self.client:
+                if not self.silent():
+                    self.refused += 1
+                    self.warn(
+                        "refused a handshake from %s:%d: the car is driven by %s:%d",
+                        *addr[:2],
+                        *self.client[:2],
+                    )
+                    return False
+                self.disconnect(f"client silent for {self.server.client_timeout:g} s")
             try:
                 self.handshake(init[0], init[1], addr)
             except (ValueError, TypeError, RuntimeError) as e:  # the VecEnv refused the setup
@@ -437,18 +457,17 @@ class _Car:
                     acted = self.handle(*got)
                 if self.client is None:
                     continue
-                if time.monotonic() - self.last_heard > srv.client_timeout:
+                if self.silent():
                     self.disconnect(f"client silent for {srv.client_timeout:g} s")
                     continue
                 self.tick()  # with the new action, or the last one repeated
             else:
                 got = self.recv(min(0.1, srv.client_timeout))
-                if got is None:
-                    if time.monotonic() - self.last_heard > srv.client_timeout:
-                        self.disconnect(f"client silent for {srv.client_timeout:g} s")
-                    continue
-                if self.handle(*got) and self.client is not None:
+                if got is not None and self.handle(*got) and self.client is not None:
                     self.tick()
+                elif self.client is not None and self.silent():
+                    # checked after other addresses' datagrams too: they must not keep the car
+                    self.disconnect(f"client silent for {srv.client_timeout:g} s")
 
 
 class ScrServer:
