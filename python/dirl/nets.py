@@ -22,16 +22,6 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-# Load torch's compiler stack now: it brings triton, which carries its own LLVM. Imported after
-# a Mesa software renderer (llvmpipe/lavapipe, which load the system's LLVM) has started, the
-# two LLVMs clash and the import crashes the process (seen with torch 2.15 and Mesa 22.3). The
-# optimisers import it lazily, so without this line the first `Adam(...)` after an env with
-# images could crash.
-try:
-    import torch._dynamo  # noqa: F401
-except Exception:  # a torch without dynamo: nothing to protect against
-    pass
-
 
 @dataclass(frozen=True)
 class NetConfig:

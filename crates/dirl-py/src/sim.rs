@@ -167,6 +167,18 @@ impl RenderState {
     }
 }
 
+/// `RenderConfig::before_gl`: `dirl._llvm_scope.before_gl()` loads the installed libraries that
+/// carry an LLVM of their own (triton's) before Mesa's GL driver puts the system's LLVM in the
+/// global symbol scope (docs/rendering.md, "Beside PyTorch"). It never raises; if it cannot run
+/// at all, Python reports that as an unraisable exception and rendering goes on.
+fn load_llvm_users_before_gl() {
+    Python::attach(|py| {
+        if let Err(e) = py.import("dirl._llvm_scope").and_then(|m| m.call_method0("before_gl")) {
+            e.write_unraisable(py, None);
+        }
+    });
+}
+
 fn render_err(e: dirl_render::RenderError) -> PyErr {
     pyo3::exceptions::PyRuntimeError::new_err(format!("rendering failed: {e}"))
 }
@@ -357,7 +369,14 @@ impl PyVecEnv {
         let (inner, render) = py.detach(move || -> PyResult<_> {
             let inner = VecEnv::new(cfg, n, seed, threads).map_err(to_py)?;
             let render = if image {
-                let rc = RenderConfig { width: w as u32, height: h as u32, hfov_deg: hfov as f32, backend: render_backend, appearance_seed };
+                let rc = RenderConfig {
+                    width: w as u32,
+                    height: h as u32,
+                    hfov_deg: hfov as f32,
+                    backend: render_backend,
+                    appearance_seed,
+                    before_gl: Some(load_llvm_users_before_gl),
+                };
                 let renderer = BatchRenderer::new(&render_track, n, rc).map_err(render_err)?;
                 Some(RenderState { renderer, cameras: Vec::with_capacity(n), speed_bar })
             } else {

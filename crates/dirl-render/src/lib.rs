@@ -38,7 +38,7 @@ pub const BACKEND_ENV: &str = "DIRL_RENDER_BACKEND";
 pub const SOFTWARE_RENDER_PACKAGES: &str = "mesa-vulkan-drivers libvulkan1 (Vulkan: lavapipe), libegl1 libgl1-mesa-dri libgles2 (GL: llvmpipe)";
 
 /// How to render.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct RenderConfig {
     /// Image width in pixels (default 64).
     pub width: u32,
@@ -47,16 +47,22 @@ pub struct RenderConfig {
     /// Horizontal field of view in degrees (default 65).
     pub hfov_deg: f32,
     /// `"vulkan"`, `"gl"` or `"auto"`; `None` reads [`BACKEND_ENV`], and without it is `auto`
-    /// (a real GPU if there is one, else software rendering, Vulkan before GL).
+    /// (Vulkan's best adapter, a GPU before lavapipe; GL only where Vulkan has no adapter).
     pub backend: Option<String>,
     /// `None`: the fixed TORCS-like look. `Some(seed)`: colours of road, grass, sky, walls and
     /// objects, and the light's direction, drawn from the seed.
     pub appearance_seed: Option<u64>,
+    /// Called once, just before a GL (EGL) instance is created, never for Vulkan. Mesa's GL
+    /// drivers load the system's LLVM into the process's global symbol scope, where it takes
+    /// the place of the LLVM of any library loaded after it that exports LLVM's symbols
+    /// (PyTorch's triton): the Python binding uses this to load such libraries first
+    /// (docs/rendering.md, "Beside PyTorch").
+    pub before_gl: Option<fn()>,
 }
 
 impl Default for RenderConfig {
     fn default() -> Self {
-        RenderConfig { width: 64, height: 64, hfov_deg: 65.0, backend: None, appearance_seed: None }
+        RenderConfig { width: 64, height: 64, hfov_deg: 65.0, backend: None, appearance_seed: None, before_gl: None }
     }
 }
 

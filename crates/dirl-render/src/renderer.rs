@@ -86,8 +86,13 @@ fn backend_choice(cfg: &RenderConfig) -> Result<BackendChoice, RenderError> {
     }
 }
 
-/// The best adapter of `backends`, if any.
-fn best_adapter(backends: wgpu::Backends) -> Option<wgpu::Adapter> {
+/// The best adapter of `backends`, if any. `before_gl` runs first when `backends` has GL.
+fn best_adapter(backends: wgpu::Backends, before_gl: Option<fn()>) -> Option<wgpu::Adapter> {
+    if backends.contains(wgpu::Backends::GL)
+        && let Some(hook) = before_gl
+    {
+        hook();
+    }
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor {
         backends,
         flags: wgpu::InstanceFlags::empty().with_env(),
@@ -198,21 +203,13 @@ impl BatchRenderer {
             return Err(RenderError::EmptyTrack);
         }
 
-        // Auto: a real GPU on Vulkan if there is one; otherwise the best of GL and Vulkan by
-        // `adapter_rank`. GL is probed only when Vulkan has no GPU.
+        // Auto: Vulkan's best adapter (a GPU before lavapipe); GL only where Vulkan has none.
+        // GL is not even probed otherwise: creating an EGL display loads Mesa's GL driver, and
+        // with it the system's LLVM into the global symbol scope (docs/rendering.md).
         let adapter = match choice {
-            BackendChoice::Auto => {
-                let vk = best_adapter(wgpu::Backends::VULKAN);
-                if vk.as_ref().is_some_and(|a| a.get_info().device_type != wgpu::DeviceType::Cpu) {
-                    vk
-                } else {
-                    let gl = best_adapter(wgpu::Backends::GL);
-                    let mut both: Vec<wgpu::Adapter> = vk.into_iter().chain(gl).collect();
-                    both.sort_by_key(|a| adapter_rank(&a.get_info()));
-                    both.into_iter().next()
-                }
-            }
-            c => best_adapter(c.backends()),
+            BackendChoice::Auto => best_adapter(wgpu::Backends::VULKAN, None)
+                .or_else(|| best_adapter(wgpu::Backends::GL, cfg.before_gl)),
+            c => best_adapter(c.backends(), cfg.before_gl),
         };
         let Some(adapter) = adapter else {
             return Err(RenderError::NoAdapter {
