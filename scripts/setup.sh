@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Sets up everything dirl needs on a fresh Debian machine, idempotently:
-#   1. the Debian packages (only those missing; apt runs only when one is),
+#   1. the Debian packages (only those missing; apt runs only when one is), and with
+#      DIRL_TORCS_DATA=1 also torcs-data (the 38 TORCS tracks, about 330 MB; scripts/test.sh
+#      asks for it under CI=true, where tests/test_tracks.py must check every one),
 #   2. a Python virtual environment (default .venv, or $DIRL_VENV) with the Python packages
 #      (pip runs only when requirements/*.txt changed since the last run),
 #   3. the Rust extension `dirl._core`, built by maturin in release mode into that venv
@@ -16,6 +18,7 @@ log() { printf '[setup] %s\n' "$*"; }
 
 # --- 1. Debian packages -------------------------------------------------------------
 APT_PACKAGES=$(grep -v '^\s*#' requirements/apt.txt | xargs || true)
+[ "${DIRL_TORCS_DATA:-0}" = "1" ] && APT_PACKAGES="$APT_PACKAGES torcs-data"
 missing=()
 for p in $APT_PACKAGES; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

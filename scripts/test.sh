@@ -5,6 +5,9 @@
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
+ci="${CI:-}"
+# Under CI the tests of every torcs-data track must run, not skip: setup installs the package.
+case "${ci,,}" in 1|true|yes) export DIRL_TORCS_DATA=1 ;; esac
 DIRL_PROFILE=test bash scripts/setup.sh
 VENV="${DIRL_VENV:-$ROOT/.venv}"
 echo "[test] cargo clippy (warnings are errors)"

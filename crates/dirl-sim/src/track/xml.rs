@@ -6,6 +6,14 @@
 //! has no file or network access of its own, and our entity resolver answers every external
 //! entity with empty text. Internal entities are expanded by roxmltree, which refuses
 //! reference loops; a node limit bounds the memory any file can make us use.
+//!
+//! Some TORCS files reference entities that their DOCTYPE never declares (e-track-4 uses
+//! `&default-objects;` and declares only `&default-surfaces;`). TORCS's expat parser expands
+//! such a reference to nothing whenever the DOCTYPE names an external DTD (expat cannot know
+//! what that unread DTD declares) and the XML declaration does not say `standalone="yes"`;
+//! otherwise it refuses the file. We do the same: roxmltree reports the undeclared name, we
+//! declare it as empty text at the start of the internal subset and parse again (see
+//! [`declare_undeclared`]). Every other file, and every other error, is left as roxmltree sees it.
 
 use super::units::to_si_factor;
 use crate::error::{Result, SimError};
@@ -20,6 +28,9 @@ pub const MAX_HEIGHT: f64 = 10_000.0;
 /// Largest grade or elevation tangent (a fraction, dz/ds: 10 = 1000 %).
 pub const MAX_SLOPE: f64 = 10.0;
 const MAX_XML_NODES: u32 = 2_000_000;
+/// Most distinct undeclared entities a file may reference (each costs one more parse; TORCS's
+/// own files have at most one).
+pub const MAX_UNDECLARED_ENTITIES: usize = 16;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum SegmentShape {
@@ -162,20 +173,162 @@ impl Ctx<'_> {
     }
 }
 
+/// External entities resolve to nothing: we never open the files (or URLs) they name.
+fn no_external<'i>(_public_id: Option<&str>, _uri: &str) -> std::result::Result<Option<&'i str>, String> {
+    Ok(Some(""))
+}
+
+/// roxmltree's options for track files: a DTD is allowed, external entities are empty, and the
+/// node count is bounded.
+fn parsing_options<'i>() -> roxmltree::ParsingOptions<'i> {
+    roxmltree::ParsingOptions { allow_dtd: true, nodes_limit: MAX_XML_NODES, entity_resolver: Some(&no_external) }
+}
+
+/// Where empty entity declarations go in a file's DOCTYPE.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Subset {
+    /// The internal subset starts at this byte (just after its `[`).
+    StartsAt(usize),
+    /// There is no internal subset; the DOCTYPE's closing `>` is at this byte.
+    None(usize),
+}
+
+/// Where `text` lets undeclared entities expand to nothing as TORCS (expat) does: its DOCTYPE
+/// names an external DTD (`SYSTEM` or `PUBLIC`) and its XML declaration does not say
+/// `standalone="yes"`. `None` when it does not, or when the prolog cannot be read (roxmltree
+/// then reports what is wrong). Only called on text whose prolog roxmltree has accepted.
+fn external_doctype(text: &str) -> Option<Subset> {
+    let b = text.as_bytes();
+    let mut i = if text.starts_with('\u{feff}') { 3 } else { 0 };
+    let skip_spaces = |i: &mut usize| {
+        while b.get(*i).is_some_and(|c| matches!(c, b' ' | b'\t' | b'\r' | b'\n')) {
+            *i += 1;
+        }
+    };
+    let rest = |i: usize| text.get(i..).unwrap_or("");
+    if rest(i).starts_with("<?xml") && b.get(i + 5).is_some_and(|c| c.is_ascii_whitespace()) {
+        let end = i + rest(i).find("?>")?;
+        if says_standalone(text.get(i..end)?) {
+            return None;
+        }
+        i = end + 2;
+    }
+    // Comments, processing instructions and spaces may come before the DOCTYPE.
+    loop {
+        skip_spaces(&mut i);
+        let r = rest(i);
+        if r.starts_with("<!--") {
+            i += 4 + r.get(4..)?.find("-->")? + 3;
+        } else if r.starts_with("<?") {
+            i += 2 + r.get(2..)?.find("?>")? + 2;
+        } else if r.starts_with("<!DOCTYPE") {
+            i += 9;
+            break;
+        } else {
+            return None;
+        }
+    }
+    // '<!DOCTYPE' S Name (S ExternalID)? S? ('[' intSubset ']' S?)? '>'
+    skip_spaces(&mut i);
+    while b.get(i).is_some_and(|c| !c.is_ascii_whitespace() && *c != b'[' && *c != b'>') {
+        i += 1;
+    }
+    skip_spaces(&mut i);
+    let literals = if rest(i).starts_with("SYSTEM") {
+        1
+    } else if rest(i).starts_with("PUBLIC") {
+        2
+    } else {
+        return None; // no external DTD: TORCS refuses undeclared entities too
+    };
+    i += 6;
+    for _ in 0..literals {
+        skip_spaces(&mut i);
+        let quote = *b.get(i).filter(|c| matches!(c, b'"' | b'\''))?;
+        i += 1 + rest(i + 1).find(char::from(quote))? + 1;
+    }
+    skip_spaces(&mut i);
+    match b.get(i) {
+        Some(b'[') => Some(Subset::StartsAt(i + 1)),
+        Some(b'>') => Some(Subset::None(i)),
+        _ => None,
+    }
+}
+
+/// Whether the text of an XML declaration (`<?xml ... ` without `?>`) says `standalone="yes"`.
+fn says_standalone(decl: &str) -> bool {
+    let Some(at) = decl.find("standalone") else { return false };
+    let after = decl.get(at + "standalone".len()..).unwrap_or("").trim_start();
+    let Some(value) = after.strip_prefix('=') else { return false };
+    let value = value.trim_start();
+    value.starts_with("\"yes\"") || value.starts_with("'yes'")
+}
+
+/// A copy of `text` in which each entity of `first` (the one roxmltree reported at `pos`) and
+/// of any further undeclared ones is declared as empty text, so that its references expand to
+/// nothing, as in TORCS. Refuses (naming the entity) a file whose DOCTYPE names no external
+/// DTD or that says `standalone="yes"`, as TORCS does, and one with more than
+/// [`MAX_UNDECLARED_ENTITIES`] undeclared entities. The declarations are empty and reference
+/// nothing, so roxmltree's checks (loops, the node limit) apply to the copy unchanged; names
+/// come from roxmltree's own reading of the references and are XML names, which cannot break
+/// out of a declaration. Declaring a name first is safe: roxmltree reported it, so no
+/// declaration of it exists.
+fn declare_undeclared(text: &str, first: String, pos: roxmltree::TextPos, source: &str) -> Result<String> {
+    let unknown = |name: &str, pos: roxmltree::TextPos, why: &str| {
+        let what = format!("unknown entity reference '{name}' at {pos} ({why})");
+        SimError::track(source, format!("not a well-formed XML file: {what}"))
+    };
+    let Some(subset) = external_doctype(text) else {
+        return Err(unknown(
+            &first,
+            pos,
+            "undeclared; only a file whose DOCTYPE names an external DTD, and is not standalone, may leave entities \
+             undeclared, as in TORCS",
+        ));
+    };
+    let is_name = |n: &str| !n.is_empty() && !n.chars().any(|c| c.is_whitespace() || "\"'<>&%;[]".contains(c));
+    let mut names: Vec<String> = Vec::new();
+    let (mut name, mut pos) = (first, pos);
+    loop {
+        if !is_name(&name) || names.contains(&name) {
+            return Err(unknown(&name, pos, "could not be declared empty"));
+        }
+        if names.len() == MAX_UNDECLARED_ENTITIES {
+            return Err(unknown(&name, pos, &format!("more than {MAX_UNDECLARED_ENTITIES} undeclared entities")));
+        }
+        names.push(name);
+        let decls: String = names.iter().map(|n| format!("<!ENTITY {n} \"\">")).collect();
+        let (at, decls) = match subset {
+            Subset::StartsAt(at) => (at, decls),
+            Subset::None(at) => (at, format!(" [{decls}]")),
+        };
+        let Some((head, tail)) = text.split_at_checked(at) else {
+            return Err(unknown(names.last().map_or("", String::as_str), pos, "could not be declared empty"));
+        };
+        let patched = format!("{head}{decls}{tail}");
+        match roxmltree::Document::parse_with_options(&patched, parsing_options()) {
+            Ok(_) => return Ok(patched),
+            Err(roxmltree::Error::UnknownEntityReference(n, p)) => (name, pos) = (n, p),
+            Err(e) => return Err(SimError::track(source, format!("not a well-formed XML file: {e}"))),
+        }
+    }
+}
+
 /// Parses the text of a TORCS track file. `source` names the file in error messages.
 pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
     if text.len() > MAX_FILE_BYTES {
         return Err(SimError::track(source, format!("file is larger than {} MiB", MAX_FILE_BYTES >> 20)));
     }
-    // External entities resolve to nothing: we never open the files (or URLs) they name.
-    let no_external = |_public_id: Option<&str>, _uri: &str| Ok(Some(""));
-    let opts = roxmltree::ParsingOptions {
-        allow_dtd: true,
-        nodes_limit: MAX_XML_NODES,
-        entity_resolver: Some(&no_external),
+    let not_well_formed = |e: roxmltree::Error| SimError::track(source, format!("not a well-formed XML file: {e}"));
+    let patched: String;
+    let doc = match roxmltree::Document::parse_with_options(text, parsing_options()) {
+        Ok(doc) => doc,
+        Err(roxmltree::Error::UnknownEntityReference(name, pos)) => {
+            patched = declare_undeclared(text, name, pos, source)?;
+            roxmltree::Document::parse_with_options(&patched, parsing_options()).map_err(not_well_formed)?
+        }
+        Err(e) => return Err(not_well_formed(e)),
     };
-    let doc = roxmltree::Document::parse_with_options(text, opts)
-        .map_err(|e| SimError::track(source, format!("not a well-formed XML file: {e}")))?;
     let root = doc.root_element();
     let mut ctx = Ctx { source, where_: "file".to_string() };
     if !root.has_tag_name("params") {
@@ -407,6 +560,124 @@ mod tests {
         let spec = parse_track_xml(&text, "xi.xml").unwrap();
         std::fs::remove_dir_all(&dir).unwrap();
         assert_eq!(spec.segments.len(), 1);
+    }
+
+    /// A one-straight track file: `prolog` (XML declaration, DOCTYPE) before `<params>`,
+    /// `val` as the straight's `lg`, `extra` inside the segment list.
+    fn torcs_file(prolog: &str, val: &str, extra: &str) -> String {
+        format!(
+            r#"{prolog}
+<params name="t"><section name="Header"><attstr name="name" val="Test"/></section>
+<section name="Surfaces">&default-surfaces;</section>
+<section name="Main Track"><attnum name="width" val="12"/>
+<section name="Track Segments"><section name="a"><attstr name="type" val="str"/><attnum name="lg" val="{val}"/></section>
+{extra}</section></section></params>"#
+        )
+    }
+
+    fn straight_length(spec: &TrackSpec) -> f64 {
+        match spec.segments[0].shape {
+            SegmentShape::Straight { length } => length,
+            SegmentShape::Curve { .. } => f64::NAN,
+        }
+    }
+
+    const TORCS_DOCTYPE: &str = r#"<?xml version="1.0" encoding="UTF-8"?>
+<!-- a comment with <!DOCTYPE x [ and ]> in it -->
+<?a-pi [ SYSTEM ?>
+<!DOCTYPE params SYSTEM "../../../src/libs/tgf/params.dtd" [
+<!-- general definitions for tracks -->
+<!ENTITY default-surfaces SYSTEM "../../../data/tracks/surfaces.xml">
+<!ENTITY w "5&gone;0">
+]>"#;
+
+    #[test]
+    fn undeclared_entities_expand_to_nothing_as_in_torcs() {
+        // In content (as e-track-4's `&default-objects;`), in an attribute value, and inside an
+        // internal entity's text; comments and CDATA are left alone.
+        let extra = "&default-objects;<!-- &in-a-comment; --><![CDATA[&in-cdata;]]>\
+                     <section name=\"b\"><attstr name=\"type\" val=\"str\"/><attnum name=\"lg\" val=\"&w;\"/></section>";
+        let spec = parse_track_xml(&torcs_file(TORCS_DOCTYPE, "1&nothing;00", extra), "e.xml").unwrap();
+        assert_eq!(spec.segments.len(), 2);
+        assert_eq!(straight_length(&spec), 100.0);
+        assert_eq!(spec.segments[1].shape, SegmentShape::Straight { length: 50.0 });
+        // Predefined entities and character references are unchanged.
+        let spec = parse_track_xml(&torcs_file(TORCS_DOCTYPE, "1&#48;0&undeclared;", ""), "e.xml").unwrap();
+        assert_eq!(straight_length(&spec), 100.0);
+        let e = parse_track_xml(&torcs_file(TORCS_DOCTYPE, "1&amp;0", ""), "e.xml").unwrap_err().to_string();
+        assert!(e.contains("\"1&0\""), "{e}");
+        // An external DTD without an internal subset, or named by PUBLIC, also allows them.
+        for prolog in [
+            r#"<!DOCTYPE params SYSTEM "params.dtd" >"#,
+            r#"<?xml version='1.0' standalone='no'?><!DOCTYPE params PUBLIC "-//TORCS//params" 'params.dtd'>"#,
+        ] {
+            let spec = parse_track_xml(&torcs_file(prolog, "7&x;0", "&y;"), "p.xml").unwrap();
+            assert_eq!(straight_length(&spec), 70.0, "{prolog}");
+        }
+    }
+
+    #[test]
+    fn undeclared_entities_are_refused_where_torcs_refuses_them() {
+        // No external DTD, or a standalone document: expat (TORCS) refuses them, so do we.
+        for prolog in [
+            "",
+            r#"<?xml version="1.0"?>"#,
+            r#"<!DOCTYPE params [<!ENTITY default-surfaces "">]>"#,
+            r#"<?xml version="1.0" standalone="yes"?><!DOCTYPE params SYSTEM "params.dtd" [<!ENTITY default-surfaces SYSTEM "s.xml">]>"#,
+        ] {
+            let e = parse_track_xml(&torcs_file(prolog, "100", "&default-objects;"), "r.xml").unwrap_err().to_string();
+            assert!(e.contains("r.xml") && e.contains("unknown entity reference"), "{prolog}: {e}");
+        }
+        let standalone = r#"<?xml version="1.0" standalone = 'yes' ?>
+<!DOCTYPE params SYSTEM "params.dtd" [<!ENTITY default-surfaces SYSTEM "s.xml">]>"#;
+        let e = parse_track_xml(&torcs_file(standalone, "1&gone;0", ""), "r.xml").unwrap_err().to_string();
+        assert!(e.contains("'gone'") && e.contains("external DTD"), "{e}");
+        // A bounded number of them.
+        let many: String = (0..=MAX_UNDECLARED_ENTITIES).map(|i| format!("&u{i};")).collect();
+        let e = parse_track_xml(&torcs_file(TORCS_DOCTYPE, "100", &many), "m.xml").unwrap_err().to_string();
+        assert!(e.contains(&format!("more than {MAX_UNDECLARED_ENTITIES} undeclared")), "{e}");
+        let fewer: String = (0..MAX_UNDECLARED_ENTITIES).map(|i| format!("&u{i};")).collect();
+        assert!(parse_track_xml(&torcs_file(TORCS_DOCTYPE, "100", &fewer), "m.xml").is_ok());
+    }
+
+    #[test]
+    fn external_entities_stay_unread_beside_undeclared_ones() {
+        // A file that an external entity names (as a path and as a file: URL) holds another
+        // segment; it is never read, whether or not the file also has undeclared entities.
+        let dir = std::env::temp_dir().join(format!("dirl-external-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let extra = dir.join("more.xml");
+        std::fs::write(&extra, r#"<section name="b"><attstr name="type" val="str"/><attnum name="lg" val="50"/></section>"#)
+            .unwrap();
+        let prolog = format!(
+            r#"<!DOCTYPE params SYSTEM "{dtd}" [<!ENTITY default-surfaces SYSTEM "{p}"><!ENTITY more SYSTEM "{p}">
+               <!ENTITY more-url SYSTEM "file://{p}"><!ENTITY more-public PUBLIC "-//x//y" "{p}">]>"#,
+            dtd = extra.display(),
+            p = extra.display()
+        );
+        for undeclared in ["", "&undeclared;"] {
+            let refs = format!("&more;&more-url;&more-public;{undeclared}");
+            let spec = parse_track_xml(&torcs_file(&prolog, "100", &refs), "x.xml").unwrap();
+            assert_eq!(spec.segments.len(), 1, "{undeclared:?}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn entity_bombs_are_refused_where_undeclared_entities_are_allowed() {
+        // The same bomb as above, in a TORCS-style file (external DTD), with undeclared
+        // entities at its leaves and beside it: still refused.
+        for leaf in ["xxxxxxxxxx", "&leaf;&leaf;&leaf;&leaf;&leaf;&leaf;&leaf;&leaf;&leaf;&leaf;"] {
+            let mut dtd = format!("<!ENTITY a0 \"{leaf}\">\n");
+            for i in 1..12 {
+                let p = i - 1;
+                dtd.push_str(&format!("<!ENTITY a{i} \"&a{p};&a{p};&a{p};&a{p};&a{p};&a{p};&a{p};&a{p};&a{p};&a{p};\">\n"));
+            }
+            let prolog = format!("<?xml version=\"1.0\"?><!DOCTYPE params SYSTEM \"params.dtd\" [{dtd}]>");
+            let text = torcs_file(&prolog, "100&a11;", "&undeclared;&a11;");
+            let e = parse_track_xml(&text, "bomb.xml").unwrap_err().to_string();
+            assert!(e.contains("bomb.xml") && e.contains("loop"), "{e}");
+        }
     }
 
     #[test]

@@ -1,0 +1,51 @@
+//! Every track of an installed Debian `torcs-data` (38 of them, under
+//! /usr/share/games/torcs/tracks/<category>/<name>/<name>.xml) loads and closes on itself.
+//! Without torcs-data the test is skipped, except under CI=true, where it fails.
+//! (tests/test_tracks.py also checks each length against one computed from the file.)
+
+use std::path::{Path, PathBuf};
+
+use dirl_sim::track::Track;
+
+const TORCS_TRACKS: &str = "/usr/share/games/torcs/tracks";
+const TORCS_TRACK_COUNT: usize = 38;
+
+/// `<category>/<name>/<name>.xml` under `root`, sorted.
+fn track_files(root: &Path) -> Vec<PathBuf> {
+    let mut files = Vec::new();
+    for category in std::fs::read_dir(root).into_iter().flatten().flatten() {
+        for dir in std::fs::read_dir(category.path()).into_iter().flatten().flatten() {
+            let file = dir.path().join(format!("{}.xml", dir.file_name().to_string_lossy()));
+            if file.is_file() {
+                files.push(file);
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+#[test]
+fn every_installed_torcs_track_loads_and_closes() {
+    let files = track_files(Path::new(TORCS_TRACKS));
+    if files.is_empty() {
+        if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
+            panic!("no TORCS tracks under {TORCS_TRACKS}: install torcs-data (CI must not skip)");
+        }
+        eprintln!("SKIP: torcs-data is not installed (no tracks under {TORCS_TRACKS})");
+        return;
+    }
+    assert_eq!(files.len(), TORCS_TRACK_COUNT, "{files:?}");
+    let mut failures = Vec::new();
+    for file in &files {
+        match Track::load_file(file) {
+            Ok(t) if t.length() > 100.0 && t.closure_gap() < 0.5 => {}
+            Ok(t) => {
+                let (length, gap) = (t.length(), t.closure_gap());
+                failures.push(format!("{}: length {length} m, closure gap {gap} m", file.display()));
+            }
+            Err(e) => failures.push(e.to_string()),
+        }
+    }
+    assert!(failures.is_empty(), "{} of {} tracks fail:\n{}", failures.len(), files.len(), failures.join("\n"));
+}
