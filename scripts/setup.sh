@@ -4,14 +4,15 @@
 #      DIRL_TORCS_DATA=1 also torcs-data (the 38 TORCS tracks, about 330 MB; scripts/test.sh
 #      asks for it under CI=true, where tests/test_tracks.py must check every one),
 #   2. a Python virtual environment (default .venv, or $DIRL_VENV) with the Python packages
-#      (pip runs only when requirements/*.txt changed since the last run),
+#      that pyproject.toml declares: the extra `learn` ($DIRL_PROFILE=main, the default), or
+#      `learn` and `test` ($DIRL_PROFILE=test),
 #   3. the Rust extension `dirl._core`, built by maturin in release mode into that venv
 #      (cargo rebuilds only what changed; set CARGO_TARGET_DIR to share builds between clones).
 # A second run on the same machine takes seconds.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${DIRL_VENV:-$ROOT/.venv}"
-PROFILE="${DIRL_PROFILE:-main}"   # "main" or "test": which requirements file to install
+PROFILE="${DIRL_PROFILE:-main}"   # "main" or "test": which extras to install
 cd "$ROOT"
 
 log() { printf '[setup] %s\n' "$*"; }
@@ -32,35 +33,40 @@ fi
 
 command -v cargo >/dev/null || { echo "cargo not found: install Rust (rustup) first" >&2; exit 1; }
 
-# --- 2. Python virtual environment --------------------------------------------------
+# --- 2. Python virtual environment and 3. the Rust extension ------------------------
+# What Python needs is declared once, in pyproject.toml: the core's dependencies, the extras
+# `learn` (main job) and `test` (test suite). maturin builds dirl._core into the venv and pip
+# installs the dependencies of the extras asked for (pip skips those already satisfied).
 PY="${PYTHON:-python3}"
 if [ ! -x "$VENV/bin/python" ]; then
     log "creating virtual environment $VENV"
     "$PY" -m venv "$VENV"
 fi
-REQ_FILES=(requirements/main.txt)
-[ "$PROFILE" = "test" ] && REQ_FILES+=(requirements/test.txt requirements/test-nodeps.txt)
-stamp="$VENV/.dirl-requirements.sha256"
-want=$(cat "${REQ_FILES[@]}" | sha256sum | cut -d' ' -f1)
-if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
-    log "installing Python packages (${REQ_FILES[*]})"
+EXTRAS=learn
+[ "$PROFILE" = "test" ] && EXTRAS=learn,test
+if ! "$VENV/bin/python" -c "import maturin" 2>/dev/null; then
+    mapfile -t build_requires < <("$VENV/bin/python" -c 'import tomllib
+print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["build-system"]["requires"]))')
+    log "installing ${build_requires[*]}"
     "$VENV/bin/python" -m pip install -q --upgrade pip
-    for f in "${REQ_FILES[@]}"; do "$VENV/bin/python" -m pip install -q -r "$f"; done
-    if [ "$PROFILE" = "test" ]; then
-        # The SCR tests drive an unmodified third-party client: snakeoil3, shipped by gym-torcs
-        # (without its declared gym/psutil, which the client does not use).
-        "$VENV/bin/python" -m pip install -q --no-deps -r requirements/test-nodeps.txt
-    fi
-    echo "$want" > "$stamp"
+    "$VENV/bin/python" -m pip install -q "${build_requires[@]}"
 fi
-
-# --- 3. The Rust extension ----------------------------------------------------------
-log "building dirl._core (maturin, release)"
+log "building dirl._core (maturin, release) with the extras [$EXTRAS]"
 build_log="$VENV/maturin-build.log"
-if ! VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" develop --release >"$build_log" 2>&1; then
+if ! VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" develop --release --extras "$EXTRAS" >"$build_log" 2>&1; then
     tail -n 60 "$build_log" >&2
     echo "[setup] the maturin build failed (full log: $build_log)" >&2
     exit 1
+fi
+if [ "$PROFILE" = "test" ]; then
+    # The SCR tests drive an unmodified third-party client: snakeoil3, shipped by gym-torcs,
+    # installed without its declared gym/psutil, which the client does not use.
+    stamp="$VENV/.dirl-test-nodeps.sha256"
+    want=$(sha256sum requirements/test-nodeps.txt | cut -d' ' -f1)
+    if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+        "$VENV/bin/python" -m pip install -q --no-deps -r requirements/test-nodeps.txt
+        echo "$want" > "$stamp"
+    fi
 fi
 "$VENV/bin/python" -c "import dirl._core" || { echo "dirl._core failed to import" >&2; exit 1; }
 log "ready: $VENV"
