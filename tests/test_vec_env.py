@@ -241,4 +241,146 @@ def test_gymnasium_vector_env():
     obs, info = venv.reset(seed=2)
     assert venv.observation_space.contains(obs)
     obs, r, term, trunc, info = venv.step(venv.action_space.sample())
-    assert r.shape == (3,) and info["_lap"].all()
+    assert venv.observation_space.contains(obs) and r.shape == (3,)
+
+
+HARD_LEFT = np.array([1.0, 1.0, 0.0], np.float32)  # full lock and full throttle: off the road in ~80 steps
+
+
+def _copy(result):
+    """A deep copy of a (obs, reward, terminated, truncated, info) step of a DirlVectorEnv."""
+    obs, *rest, info = result
+    return ({k: v.copy() for k, v in obs.items()}, *(x.copy() for x in rest), {k: v.copy() for k, v in info.items()})
+
+
+def _assert_car_equal(a, b, i, j=None):
+    """Car i of step a equals car j (default i) of step b: observation, reward, flags, info, masks."""
+    j = i if j is None else j
+    (oa, *fa, ia), (ob, *fb, ib) = a, b
+    for key in oa:
+        np.testing.assert_array_equal(oa[key][i], ob[key][j], err_msg=key)
+    for x, y in zip(fa, fb, strict=True):
+        assert x[i] == y[j]
+    assert ia.keys() == ib.keys()
+    for key in ia:
+        assert ia[key][i] == ib[key][j], key
+
+
+def test_next_step_autoreset_resets_only_the_car_whose_episode_ended():
+    """dirl.make_vec with images, NEXT_STEP mode: car 1 steers hard off the road while cars 0 and
+    2 follow the expert. The step after car 1's termination ignores its action (hard left again)
+    and returns its reset observation, sensors and image, with reward 0, neither flag and a new
+    episode's info; from there car 1 repeats the first steps of a run in which it never crashed,
+    and cars 0 and 2 are, step for step, exactly as in that run."""
+    steps = 150
+
+    def run(crash):
+        env = dirl.make_vec("dirl-speedway", num_envs=3, seed=0, image_size=(32, 32))
+        obs, info = env.reset(seed=0)
+        out = [_copy((obs, np.zeros(3, np.float32), np.zeros(3, bool), np.zeros(3, bool), info))]
+        t_end = None
+        for t in range(1, steps + 1):
+            actions = env.expert_actions()
+            if crash and (t_end is None or t == t_end + 1):
+                actions[1] = HARD_LEFT
+            out.append(_copy(env.step(actions)))
+            if crash and t_end is None and out[-1][2][1]:
+                t_end = t
+        return out, t_end
+
+    calm, none = run(crash=False)
+    crashed, t_end = run(crash=True)
+    assert none is None and not any(s[2].any() or s[3].any() for s in calm)
+    assert t_end is not None and t_end < steps - 20
+    end, reset = crashed[t_end], crashed[t_end + 1]
+    assert end[2].tolist() == [False, True, False] and not end[3].any()
+    assert end[4]["off_track"][1] and end[1][1] < -100  # the fail penalty is in the last reward
+    # The reset step: reward exactly 0, no flag, the first observation and info of an episode.
+    assert reset[1][1] == 0.0 and not reset[2][1] and not reset[3][1]
+    assert reset[4]["steps"][1] == 0 and reset[4]["dist_raced"][1] == 0.0 and reset[4]["lap"][1] == 0
+    _assert_car_equal(reset, calm[0], 1)
+    # Car 1's new episode is the calm run's first episode again, step for step.
+    for k in range(steps - t_end):
+        _assert_car_equal(crashed[t_end + 1 + k], calm[k], 1)
+    # The other cars never noticed.
+    for t in range(steps + 1):
+        _assert_car_equal(crashed[t], calm[t], 0)
+        _assert_car_equal(crashed[t], calm[t], 2)
+
+
+def test_a_time_limit_on_the_step_of_a_termination_reports_the_termination():
+    """Car 0 steers off the road and fails on step T, car 1 follows the expert. With max_steps = T
+    both end on step T: car 0 terminated (its failure, penalty included; truncated False, the core's
+    flags are exclusive), car 1 truncated; on step T + 1 both restart (reward 0, no flags, steps 0).
+    With max_steps = T - 1 car 0 is truncated one step before it would fail."""
+
+    def run(max_steps, steps=120):
+        env = dirl.make_vec("dirl-speedway", num_envs=2, seed=0, image=False, max_steps=max_steps)
+        env.reset(seed=0)
+        out = [None]
+        for _ in range(steps):
+            actions = env.expert_actions()
+            actions[0] = HARD_LEFT
+            out.append(_copy(env.step(actions)))
+        return out
+
+    free = run(10_000)
+    t_fail = next(t for t in range(1, len(free)) if free[t][2][0])
+    assert not free[t_fail][3].any() and not free[t_fail][2][1]
+    limited = run(t_fail)
+    _, reward, term, trunc, info = limited[t_fail]
+    assert term.tolist() == [True, False] and trunc.tolist() == [False, True]
+    assert reward[0] == free[t_fail][1][0] < -100 and info["off_track"][0]
+    for t in range(1, t_fail):
+        assert not (limited[t][2].any() or limited[t][3].any())
+    _, reward, term, trunc, info = limited[t_fail + 1]
+    assert reward.tolist() == [0.0, 0.0] and not term.any() and not trunc.any() and info["steps"].tolist() == [0, 0]
+    early = run(t_fail - 1)
+    assert early[t_fail - 1][2].tolist() == [False, False] and early[t_fail - 1][3].tolist() == [True, True]
+    assert early[t_fail][1].tolist() == [0.0, 0.0] and early[t_fail][4]["steps"].tolist() == [0, 0]
+
+
+def test_info_masks_are_true_only_where_the_value_is_real():
+    """Every info key of DirlVectorEnv has a bool `_key` mask. `lap_time` (the last completed
+    lap's time) is real only once a car's episode has completed a lap: its mask is False before
+    (the value 0 there means nothing), True after, and False again from the reset step of the
+    car's next episode. The other keys are real on every step, so their masks are all True.
+    dirl.make's info has `lap_time` exactly where the vector env's mask is True."""
+    env = dirl.make_vec("dirl-spirals", num_envs=2, seed=0, image=False, max_steps=5000)
+    single = dirl.make("dirl-spirals", image=False, max_steps=5000)
+    obs, info = env.reset(seed=0)
+    _, single_info = single.reset(seed=0)
+    history = []
+
+    def check(info, single_info):
+        keys = [k for k in info if not k.startswith("_")]
+        assert sorted(info) == sorted(keys + ["_" + k for k in keys])
+        for key in keys:
+            mask = info["_" + key]
+            assert mask.dtype == bool and mask.shape == (2,)
+            expected = info["lap"] >= 1 if key == "lap_time" else np.ones(2, bool)
+            np.testing.assert_array_equal(mask, expected, err_msg=key)
+        assert (info["lap_time"][~info["_lap_time"]] == 0).all()
+        assert single_info == {k: info[k][0].item() for k in keys if info["_" + k][0]}
+        history.append(info["_lap_time"].copy())
+
+    check(info, single_info)
+    for _ in range(3000):
+        actions = env.expert_actions()
+        info = env.step(actions)[4]
+        single_info = single.step(actions[0])[4]
+        check(info, single_info)
+        if info["_lap_time"].all():
+            break
+    assert info["_lap_time"].all() and (20 < info["lap_time"]).all() and (info["lap_time"] < 80).all()
+    assert not history[0].any() and not history[-2].all()  # False for a whole lap first
+    # Car 0 crashes: on its reset step its lap time is no longer real; car 1's still is.
+    for _ in range(300):
+        actions = env.expert_actions()
+        actions[0] = HARD_LEFT
+        _, _, term, _, info = env.step(actions)
+        if term[0]:
+            break
+    assert term[0] and info["_lap_time"].all()  # the final step still belongs to the lapped episode
+    info = env.step(env.expert_actions())[4]
+    assert info["_lap_time"].tolist() == [False, True] and info["lap_time"][0] == 0 and info["steps"][0] == 0

@@ -25,6 +25,9 @@ from dirl._core import (  # noqa: E402
     load_track,
 )
 from dirl.envs import DirlEnv, DirlVectorEnv, make, make_vec
+from dirl.registration import register_envs as _register_envs
+
+_register_envs()  # the gymnasium ids dirl/Speedway-v0, ..., dirl/Track-v0
 
 __all__ = [
     "DirlEnv",
