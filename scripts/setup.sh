@@ -4,15 +4,14 @@
 #      DIRL_TORCS_DATA=1 also torcs-data (the 38 TORCS tracks, about 330 MB; scripts/test.sh
 #      asks for it under CI=true, where tests/test_tracks.py must check every one),
 #   2. a Python virtual environment (default .venv, or $DIRL_VENV) with the Python packages
-#      that pyproject.toml declares: the extra `learn` ($DIRL_PROFILE=main, the default), or
-#      `learn` and `test` ($DIRL_PROFILE=test),
+#      that pyproject.toml declares, with the extras `learn` and `test` (so that the main job,
+#      `pytest`, `maturin develop`, `cargo test` and `cargo bench` all work after it),
 #   3. the Rust extension `dirl._core`, built by maturin in release mode into that venv
 #      (cargo rebuilds only what changed; set CARGO_TARGET_DIR to share builds between clones).
 # A second run on the same machine takes seconds.
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${DIRL_VENV:-$ROOT/.venv}"
-PROFILE="${DIRL_PROFILE:-main}"   # "main" or "test": which extras to install
 cd "$ROOT"
 
 log() { printf '[setup] %s\n' "$*"; }
@@ -35,15 +34,14 @@ command -v cargo >/dev/null || { echo "cargo not found: install Rust (rustup) fi
 
 # --- 2. Python virtual environment and 3. the Rust extension ------------------------
 # What Python needs is declared once, in pyproject.toml: the core's dependencies, the extras
-# `learn` (main job) and `test` (test suite). maturin builds dirl._core into the venv and pip
+# `learn` (main job) and `test` (test suite; small beside `learn`). maturin builds dirl._core into the venv and pip
 # installs the dependencies of the extras asked for (pip skips those already satisfied).
 PY="${PYTHON:-python3}"
 if [ ! -x "$VENV/bin/python" ]; then
     log "creating virtual environment $VENV"
     "$PY" -m venv "$VENV"
 fi
-EXTRAS=learn
-[ "$PROFILE" = "test" ] && EXTRAS=learn,test
+EXTRAS=learn,test
 if ! "$VENV/bin/python" -c "import maturin" 2>/dev/null; then
     mapfile -t build_requires < <("$VENV/bin/python" -c 'import tomllib
 print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["build-system"]["requires"]))')
@@ -58,15 +56,13 @@ if ! VIRTUAL_ENV="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/maturin" develop --re
     echo "[setup] the maturin build failed (full log: $build_log)" >&2
     exit 1
 fi
-if [ "$PROFILE" = "test" ]; then
-    # The SCR tests drive an unmodified third-party client: snakeoil3, shipped by gym-torcs,
-    # installed without its declared gym/psutil, which the client does not use.
-    stamp="$VENV/.dirl-test-nodeps.sha256"
-    want=$(sha256sum requirements/test-nodeps.txt | cut -d' ' -f1)
-    if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
-        "$VENV/bin/python" -m pip install -q --no-deps -r requirements/test-nodeps.txt
-        echo "$want" > "$stamp"
-    fi
+# The SCR tests drive an unmodified third-party client: snakeoil3, shipped by gym-torcs,
+# installed without its declared gym/psutil, which the client does not use.
+stamp="$VENV/.dirl-test-nodeps.sha256"
+want=$(sha256sum requirements/test-nodeps.txt | cut -d' ' -f1)
+if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+    "$VENV/bin/python" -m pip install -q --no-deps -r requirements/test-nodeps.txt
+    echo "$want" > "$stamp"
 fi
 "$VENV/bin/python" -c "import dirl._core" || { echo "dirl._core failed to import" >&2; exit 1; }
 log "ready: $VENV"

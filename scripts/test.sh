@@ -8,7 +8,7 @@ cd "$ROOT"
 ci="${CI:-}"
 # Under CI the tests of every torcs-data track must run, not skip: setup installs the package.
 case "${ci,,}" in 1|true|yes) export DIRL_TORCS_DATA=1 ;; esac
-DIRL_PROFILE=test bash scripts/setup.sh
+bash scripts/setup.sh
 VENV="${DIRL_VENV:-$ROOT/.venv}"
 echo "[test] cargo clippy (warnings are errors)"
 cargo clippy --version >/dev/null 2>&1 || rustup component add clippy
