@@ -3,9 +3,10 @@
 observations, stepped the way its users step it: a SyncVectorEnv), with the share of a dirl
 step spent in physics and in drawing + readback. `--action-repeat k` also times steps that hold
 their action for k control steps (one image per step) and reports simulated 20 ms control
-steps per second for both.
+steps per second for both. `--tracks a,b,...` also times one batch whose cars drive all those
+tracks (round-robin) against a batch on the first track alone, at the largest N.
 
-    python benches/python/bench_env.py [--repeats 3] [--seconds 3] [--action-repeat 4]
+    python benches/python/bench_env.py [--repeats 3] [--seconds 3] [--action-repeat 4] [--tracks ...]
 """
 from __future__ import annotations
 
@@ -18,9 +19,10 @@ import numpy as np
 import dirl
 
 
-def bench_dirl(n: int, seconds: float, image: bool = True, action_repeat: int = 1) -> float:
-    """Env steps (actions) per second, summed over the cars."""
-    env = dirl.VecEnv(dirl.DEFAULT_TRACK, num_envs=n, seed=0, random_start=True, image=image, action_repeat=action_repeat)
+def bench_dirl(n: int, seconds: float, image: bool = True, action_repeat: int = 1, tracks: list[str] | None = None) -> float:
+    """Env steps (actions) per second, summed over the cars (on `tracks`, round-robin, if given)."""
+    where = {"tracks": tracks} if tracks else {"track": dirl.DEFAULT_TRACK}
+    env = dirl.VecEnv(**where, num_envs=n, seed=0, random_start=True, image=image, action_repeat=action_repeat)
     env.reset(seed=0)
     actions = np.tile(np.array([[0.0, 0.6, 0.0]], np.float32), (n, 1))
     for _ in range(5):
@@ -52,6 +54,7 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=3.0)
     p.add_argument("--sizes", default="1,16,64,256")
     p.add_argument("--action-repeat", type=int, default=0, help="also time this action repeat (0: no)")
+    p.add_argument("--tracks", default="", help="comma-separated tracks for the multi-track batch (names or files)")
     a = p.parse_args()
     sizes = [int(x) for x in a.sizes.split(",")]
     env = dirl.VecEnv(dirl.DEFAULT_TRACK, num_envs=1)
@@ -78,6 +81,16 @@ def main() -> None:
                 rep.append(bench_dirl(n, a.seconds, action_repeat=k))
             r1, rk = statistics.median(one), statistics.median(rep)
             print(f"| {n} | {r1:,.0f} | {rk:,.0f} | {k * rk:,.0f} | {k * rk / r1:.2f}x |", flush=True)
+    if a.tracks:
+        tracks, n = a.tracks.split(","), max(sizes)
+        one, many = [], []
+        for _ in range(a.repeats):  # interleaved, so that both see the same machine load
+            one.append(bench_dirl(n, a.seconds, tracks=tracks[:1]))
+            many.append(bench_dirl(n, a.seconds, tracks=tracks))
+        r1, rm = statistics.median(one), statistics.median(many)
+        print(f"| N | rendered steps/s, {tracks[0]} | {len(tracks)} tracks in one batch | ratio |")
+        print("|---:|---:|---:|---:|")
+        print(f"| {n} | {r1:,.0f} | {rm:,.0f} | {rm / r1:.2f}x |", flush=True)
 
 
 if __name__ == "__main__":

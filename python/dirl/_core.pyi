@@ -45,7 +45,8 @@ def list_tracks() -> list[str]:
     """Names of the built-in tracks, then of installed TORCS tracks."""
 
 class VecEnv:
-    """N cars on one track, stepped in parallel in Rust with the GIL released.
+    """N cars on one track (`track`) or on several (`tracks`, car i on `tracks[track_of[i]]`,
+    round-robin by default), stepped in parallel in Rust with the GIL released.
 
     Actions: float (N, 3) = (steer, throttle, brake), clipped to [-1, 1] x [0, 1] x [0, 1];
     NaN or inf raise ValueError. Auto-reset: gymnasium's NEXT_STEP mode.
@@ -53,7 +54,7 @@ class VecEnv:
 
     def __init__(
         self,
-        track: str | PathLike[str] | Track,
+        track: str | PathLike[str] | Track | None = None,
         num_envs: int = 1,
         seed: int | None = None,
         reward: str = "eq7",
@@ -74,6 +75,8 @@ class VecEnv:
         stall_time: float = 2.0,
         stall_speed: float = 5.0,
         action_repeat: int = 1,
+        tracks: list[str | PathLike[str] | Track] | None = None,
+        track_of: list[int] | None = None,
     ) -> None: ...
     @property
     def num_envs(self) -> int: ...
@@ -82,13 +85,23 @@ class VecEnv:
     @property
     def reward_name(self) -> str: ...
     @property
-    def track(self) -> Track: ...
+    def track(self) -> Track:
+        """The first (or only) track of the batch."""
+    @property
+    def tracks(self) -> list[Track]:
+        """Every track of the batch, in the order `track_of` indexes them."""
+    @property
+    def track_of(self) -> npt.NDArray[np.int64]:
+        """The track index of each car, (N,)."""
     @property
     def max_steps(self) -> int: ...
     @property
     def action_repeat(self) -> int:
         """Control steps (20 ms) each `step` holds its action for; rewards are summed."""
-    def reset(self, seed: int | None = None) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]: ...
+    def reset(
+        self, seed: int | None = None, track_of: list[int] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """New episodes for every car; `track_of` first moves each car to that track index."""
     def step(
         self, actions: npt.ArrayLike
     ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]: ...

@@ -54,7 +54,7 @@ def sensor_bounds(track_length: float, max_steps: int) -> tuple[np.ndarray, np.n
 
 def _single_spaces(core: _core.VecEnv, channels_last: bool) -> tuple[spaces.Dict, spaces.Box]:
     """The observation and action spaces of one car of `core` (shared by both envs)."""
-    low, high = sensor_bounds(core.track.length, core.max_steps)
+    low, high = sensor_bounds(max(t.length for t in core.tracks), core.max_steps)
     d = {"sensors": spaces.Box(low, high, dtype=np.float32)}
     if core.image_size is not None:
         h, w = core.image_size
@@ -83,11 +83,18 @@ class DirlVectorEnv(VectorEnv):
     NEXT_STEP auto-reset: the step that ends a car's episode returns its final observation with
     `terminated` or `truncated`; the next step ignores that car's action and returns its reset
     observation with reward 0 and both flags False; the other cars are not affected. Images
-    are (3, H, W). Info arrays come with `_key` masks (see `_with_masks`)."""
+    are (3, H, W). Info arrays come with `_key` masks (see `_with_masks`).
+
+    Several tracks in one batch: `tracks=[...]` instead of `track` (names, files or
+    `dirl.Track`s), cars assigned round-robin or by `track_of=[k0, k1, ...]`; `info["track"]`
+    is each car's track index, and `reset(options={"track_of": [...]})` moves cars to other
+    tracks of the batch (a curriculum). One physics step and one render batch cover all cars."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, track: str | _core.Track = _core.DEFAULT_TRACK, num_envs: int = 1, **kwargs: Any):
+    def __init__(self, track: str | _core.Track | None = None, num_envs: int = 1, **kwargs: Any):
+        if track is None and kwargs.get("tracks") is None:
+            track = _core.DEFAULT_TRACK
         self.core = _core.VecEnv(track, num_envs=num_envs, **kwargs)
         self.num_envs = self.core.num_envs
         self.single_observation_space, self.single_action_space = _single_spaces(self.core, False)
@@ -97,10 +104,17 @@ class DirlVectorEnv(VectorEnv):
         self.spec = spec_for(track, kwargs, num_envs=self.num_envs)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Starts new episodes for every car; `seed` (one int) re-seeds the whole batch."""
+        """Starts new episodes for every car; `seed` (one int) re-seeds the whole batch;
+        `options={"track_of": [...]}` first moves each car to that track index of the batch."""
         if isinstance(seed, (list, tuple)):
             raise TypeError("dirl seeds the whole batch from one int; pass seed=int")
-        obs, info = self.core.reset(seed)
+        options = dict(options or {})
+        track_of = options.pop("track_of", None)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}: dirl takes 'track_of'")
+        if track_of is not None:
+            track_of = [int(k) for k in np.asarray(track_of).reshape(-1)]
+        obs, info = self.core.reset(seed, track_of=track_of)
         return obs, _with_masks(info)
 
     def step(self, actions):
@@ -175,8 +189,9 @@ class DirlEnv(gym.Env):
         return self.core.expert_actions()[0]
 
 
-def make_vec(track: str | _core.Track = _core.DEFAULT_TRACK, num_envs: int = 1, **kwargs: Any) -> DirlVectorEnv:
-    """A `gymnasium.vector.VectorEnv` of `num_envs` cars on `track`."""
+def make_vec(track: str | _core.Track | None = None, num_envs: int = 1, **kwargs: Any) -> DirlVectorEnv:
+    """A `gymnasium.vector.VectorEnv` of `num_envs` cars on `track` (default: the default
+    track), or on several tracks with `tracks=[...]` (see `DirlVectorEnv`)."""
     return DirlVectorEnv(track, num_envs=num_envs, **kwargs)
 
 

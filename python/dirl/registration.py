@@ -46,8 +46,8 @@ def track_id(name: str) -> str:
 TRACK_IDS: dict[str, str] = {name: track_id(name) for name in _core.BUILTIN_TRACKS}
 
 
-def _need_track(track: Any) -> None:
-    if track is None:
+def _need_track(track: Any, tracks: Any = None) -> None:
+    if track is None and tracks is None:
         raise TypeError(
             f"{GENERIC_ID} needs track=: a built-in track ({', '.join(_core.BUILTIN_TRACKS)}), "
             "the name of an installed TORCS track or a TORCS track file"
@@ -65,10 +65,11 @@ def make_track_env(track: str | os.PathLike[str] | _core.Track | None = None, **
 def make_track_vector_env(
     track: str | os.PathLike[str] | _core.Track | None = None, num_envs: int = 1, **kwargs: Any
 ) -> DirlVectorEnv:
-    """Vector entry point of `dirl/Track-v0`: a `DirlVectorEnv` of `num_envs` cars on `track`."""
+    """Vector entry point of `dirl/Track-v0`: a `DirlVectorEnv` of `num_envs` cars on `track`,
+    or on several with `tracks=[...]`."""
     from dirl.envs import DirlVectorEnv
 
-    _need_track(track)
+    _need_track(track, kwargs.get("tracks"))
     return DirlVectorEnv(track, num_envs=num_envs, **kwargs)
 
 
@@ -113,16 +114,20 @@ def track_arg(track: str | os.PathLike[str] | _core.Track) -> str:
 
 
 def spec_for(
-    track: str | os.PathLike[str] | _core.Track, kwargs: dict[str, Any], num_envs: int | None = None
+    track: str | os.PathLike[str] | _core.Track | None, kwargs: dict[str, Any], num_envs: int | None = None
 ) -> EnvSpec:
     """The spec of an env built directly (`dirl.make`, `dirl.make_vec`, the classes) on `track`
     with `kwargs`: the built-in track's id, or `dirl/Track-v0` with `track=`. It equals the spec
     that `gymnasium.make` (`num_envs` None) or `gymnasium.make_vec` gives the same env, so
     `gymnasium.make(env.spec)` or `gymnasium.make_vec(env.spec)` builds it again."""
-    name = track_arg(track)
-    tid = TRACK_IDS.get(name, GENERIC_ID)
+    if track is None:  # a multi-track batch: dirl/Track-v0 with tracks=[...]
+        tid = GENERIC_ID
+        spec_kwargs: dict[str, Any] = {**kwargs, "tracks": [track_arg(t) for t in kwargs["tracks"]]}
+    else:
+        name = track_arg(track)
+        tid = TRACK_IDS.get(name, GENERIC_ID)
+        spec_kwargs = {"track": name, **kwargs}
     generic = tid == GENERIC_ID
-    spec_kwargs: dict[str, Any] = {"track": name, **kwargs}
     if num_envs is None:
         # gymnasium.make's spec of the unwrapped env: no checker, no order enforcing.
         flags = {"order_enforce": False, "disable_env_checker": True}

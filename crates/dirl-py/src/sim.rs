@@ -137,7 +137,8 @@ fn seed_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<u64>> {
     Ok(Some(v as u64))
 }
 
-/// A batch of cars on one track, stepped in parallel with the GIL released.
+/// A batch of cars on one track (`track`) or on several (`tracks`, with `track_of` the track
+/// index of each car; round-robin by default), stepped in parallel with the GIL released.
 ///
 /// `step(actions)` takes float (N, 3) actions (steer in [-1, 1], throttle and brake in
 /// [0, 1]; values outside are clipped, NaN and inf are rejected) and returns
@@ -147,7 +148,8 @@ fn seed_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<u64>> {
 pub struct PyVecEnv {
     inner: VecEnv,
     reward_name: &'static str,
-    track: Arc<Track>,
+    /// One per track of the batch (`inner.configs()` in the same order).
+    tracks: Vec<Arc<Track>>,
     render: Option<RenderState>,
 }
 
@@ -212,8 +214,9 @@ impl Outputs {
     }
 }
 
-fn info_dict<'py>(py: Python<'py>, infos: &[EnvInfo]) -> PyResult<Bound<'py, PyDict>> {
+fn info_dict<'py>(py: Python<'py>, infos: &[EnvInfo], track_of: &[usize]) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
+    d.set_item("track", Array1::from_iter(track_of.iter().map(|&k| k as i32)).into_pyarray(py))?;
     let col = |f: &dyn Fn(&EnvInfo) -> f32| Array1::from_iter(infos.iter().map(f)).into_pyarray(py);
     d.set_item("lap", Array1::from_iter(infos.iter().map(|i| i.lap as i32)).into_pyarray(py))?;
     d.set_item("lap_time", col(&|i| i.lap_time as f32))?;
@@ -272,15 +275,15 @@ impl PyVecEnv {
 #[pymethods]
 impl PyVecEnv {
     #[new]
-    #[pyo3(signature = (track, num_envs = 1, seed = None, reward = "eq7", max_steps = 10_000, threads = None,
+    #[pyo3(signature = (track = None, num_envs = 1, seed = None, reward = "eq7", max_steps = 10_000, threads = None,
         substeps = 4, random_start = false, perturb = 0.0, start_speed = 0.0, range_finder_angles = None,
         image = true, image_size = (64, 64), hfov = 65.0, render_backend = None, appearance_seed = None,
         speed_bar = true, expert_speed = 1.0, stall_time = DEFAULT_STALL_TIME, stall_speed = DEFAULT_STALL_SPEED_KMH,
-        action_repeat = 1))]
+        action_repeat = 1, tracks = None, track_of = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
-        track: &Bound<'_, PyAny>,
+        track: Option<&Bound<'_, PyAny>>,
         num_envs: i64,
         seed: Option<&Bound<'_, PyAny>>,
         reward: &str,
@@ -301,6 +304,8 @@ impl PyVecEnv {
         stall_time: f64,
         stall_speed: f64,
         action_repeat: i64,
+        tracks: Option<Vec<Bound<'_, PyAny>>>,
+        track_of: Option<Vec<i64>>,
     ) -> PyResult<Self> {
         if !(expert_speed.is_finite() && (0.2..=1.5).contains(&expert_speed)) {
             return Err(PyValueError::new_err(format!("expert_speed must be in [0.2, 1.5], got {expert_speed}")));
@@ -327,8 +332,27 @@ impl PyVecEnv {
         }
         let seed = seed_arg(seed)?.unwrap_or(0);
         let kind = RewardKind::from_name(reward).map_err(to_py)?;
-        let track = track_arg(py, track)?;
-        let mut cfg = EnvConfig::new((*track).clone());
+        let tracks: Vec<Arc<Track>> = match (track, tracks) {
+            (Some(t), None) => vec![track_arg(py, t)?],
+            (None, Some(ts)) if !ts.is_empty() => ts.iter().map(|t| track_arg(py, t)).collect::<PyResult<_>>()?,
+            (None, Some(_)) => return Err(PyValueError::new_err("tracks must name at least one track")),
+            (Some(_), Some(_)) => return Err(PyTypeError::new_err("give track= or tracks=, not both")),
+            (None, None) => return Err(PyTypeError::new_err("VecEnv needs a track (or tracks=[...])")),
+        };
+        let n = num_envs as usize;
+        let track_of: Vec<usize> = match track_of {
+            None => dirl_sim::vec_env::round_robin(n, tracks.len()),
+            Some(t) => {
+                if t.len() != n {
+                    return Err(PyValueError::new_err(format!("track_of must hold num_envs = {n} track indices, got {}", t.len())));
+                }
+                if let Some(bad) = t.iter().find(|&&k| !(0..tracks.len() as i64).contains(&k)) {
+                    return Err(PyValueError::new_err(format!("track_of: {bad} is not a track index (0..{})", tracks.len())));
+                }
+                t.into_iter().map(|k| k as usize).collect()
+            }
+        };
+        let mut cfg = EnvConfig::new((*tracks[0]).clone());
         if expert_speed != 1.0 {
             cfg.set_expert(dirl_sim::expert::ExpertParams::default().scaled(expert_speed));
         }
@@ -355,7 +379,6 @@ impl PyVecEnv {
                 *a = d.to_radians();
             }
         }
-        let n = num_envs as usize;
         let threads = threads.map(|t| t as usize);
         let (h, w) = image_size;
         if image && !((8..=1024).contains(&h) && (8..=1024).contains(&w)) {
@@ -365,9 +388,13 @@ impl PyVecEnv {
             return Err(PyValueError::new_err("hfov must be finite"));
         }
         let appearance_seed = seed_arg(appearance_seed)?;
-        let render_track = track.clone();
+        let render_tracks = tracks.clone();
         let (inner, render) = py.detach(move || -> PyResult<_> {
-            let inner = VecEnv::new(cfg, n, seed, threads).map_err(to_py)?;
+            // The same settings on every track: the first track's configuration, rebuilt for
+            // each other one (its collision shapes and the expert's speed plan are the track's).
+            let mut configs: Vec<EnvConfig> = render_tracks[1..].iter().map(|t| cfg.with_track((**t).clone())).collect();
+            configs.insert(0, cfg);
+            let inner = VecEnv::with_tracks(configs, track_of, seed, threads).map_err(to_py)?;
             let render = if image {
                 let rc = RenderConfig {
                     width: w as u32,
@@ -377,14 +404,15 @@ impl PyVecEnv {
                     appearance_seed,
                     before_gl: Some(load_llvm_users_before_gl),
                 };
-                let renderer = BatchRenderer::new(&render_track, n, rc).map_err(render_err)?;
+                let refs: Vec<&Track> = render_tracks.iter().map(|t| &**t).collect();
+                let renderer = BatchRenderer::with_tracks(&refs, n, rc).map_err(render_err)?;
                 Some(RenderState { renderer, cameras: Vec::with_capacity(n), speed_bar })
             } else {
                 None
             };
             Ok((inner, render))
         })?;
-        Ok(PyVecEnv { inner, reward_name: kind.name(), track, render })
+        Ok(PyVecEnv { inner, reward_name: kind.name(), tracks, render })
     }
 
     #[getter]
@@ -403,9 +431,22 @@ impl PyVecEnv {
         self.reward_name
     }
 
+    /// The batch's first track (its only one, unless made with `tracks=`).
     #[getter]
     fn track(&self) -> PyTrack {
-        PyTrack { inner: self.track.clone() }
+        PyTrack { inner: self.tracks[0].clone() }
+    }
+
+    /// Every track of the batch, in the order `track_of` indexes them.
+    #[getter]
+    fn tracks(&self) -> Vec<PyTrack> {
+        self.tracks.iter().map(|t| PyTrack { inner: t.clone() }).collect()
+    }
+
+    /// The track index of each car, int64 (N,).
+    #[getter]
+    fn track_of<'py>(&self, py: Python<'py>) -> Bound<'py, numpy::PyArray1<i64>> {
+        Array1::from_iter(self.inner.track_of().iter().map(|&k| k as i64)).into_pyarray(py)
     }
 
     #[getter]
@@ -419,17 +460,29 @@ impl PyVecEnv {
         self.inner.config().action_repeat
     }
 
-    /// Starts new episodes for every car; `seed` re-seeds the batch. Returns `(obs, info)`.
-    #[pyo3(signature = (seed = None))]
-    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<&Bound<'py, PyAny>>) -> PyResult<Bound<'py, PyTuple>> {
+    /// Starts new episodes for every car; `seed` re-seeds the batch; `track_of` (N track
+    /// indices) first moves each car to that track of the batch. Returns `(obs, info)`.
+    #[pyo3(signature = (seed = None, track_of = None))]
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<&Bound<'py, PyAny>>, track_of: Option<Vec<i64>>) -> PyResult<Bound<'py, PyTuple>> {
         let seed = seed_arg(seed)?;
+        let track_of: Option<Vec<usize>> = match track_of {
+            None => None,
+            Some(t) => Some(
+                t.into_iter()
+                    .map(|k| usize::try_from(k).map_err(|_| PyValueError::new_err(format!("track_of: {k} is not a track index"))))
+                    .collect::<PyResult<_>>()?,
+            ),
+        };
         let mut out = Outputs::new(self.inner.num_envs());
         let (inner, render) = (&mut self.inner, &mut self.render);
-        let images = py.detach(|| {
-            inner.reset(seed, out.views());
-            render.as_mut().map(|r| r.images(inner)).transpose()
-        }).map_err(render_err)?;
-        let info = info_dict(py, &out.infos)?;
+        let images = py.detach(|| -> PyResult<Option<Vec<u8>>> {
+            match &track_of {
+                Some(t) => inner.reset_on(seed, t, out.views()).map_err(to_py)?,
+                None => inner.reset(seed, out.views()),
+            }
+            render.as_mut().map(|r| r.images(inner)).transpose().map_err(render_err)
+        })?;
+        let info = info_dict(py, &out.infos, self.inner.track_of())?;
         let obs = self.obs_dict(py, out.sensors, images)?;
         PyTuple::new(py, [obs.into_any(), info.into_any()])
     }
@@ -446,7 +499,7 @@ impl PyVecEnv {
             inner.step_with_gears(&actions, gears.as_deref(), out.views()).map_err(to_py)?;
             render.as_mut().map(|r| r.images(inner)).transpose().map_err(render_err)
         })?;
-        let info = info_dict(py, &out.infos)?;
+        let info = info_dict(py, &out.infos, self.inner.track_of())?;
         let reward = Array1::from_vec(out.rewards).into_pyarray(py);
         let terminated = Array1::from_vec(out.terminated).into_pyarray(py);
         let truncated = Array1::from_vec(out.truncated).into_pyarray(py);
@@ -477,8 +530,9 @@ impl PyVecEnv {
                 return Err(PyValueError::new_err(format!("{what} must be finite, got {v}")));
             }
         }
-        if lateral.abs() > self.track.width() {
-            return Err(PyValueError::new_err(format!("lateral must be within +-{} m, got {lateral}", self.track.width())));
+        let width = self.tracks[self.inner.track_of()[index as usize]].width();
+        if lateral.abs() > width {
+            return Err(PyValueError::new_err(format!("lateral must be within +-{width} m, got {lateral}")));
         }
         if !(0.0..=300.0).contains(&speed) {
             return Err(PyValueError::new_err(format!("speed must be in [0, 300] km/h, got {speed}")));
@@ -498,7 +552,7 @@ impl PyVecEnv {
         }
         let (inner, render) = (&self.inner, &mut self.render);
         let images = py.detach(|| render.as_mut().map(|r| r.images(inner)).transpose()).map_err(render_err)?;
-        let info = info_dict(py, &infos)?;
+        let info = info_dict(py, &infos, self.inner.track_of())?;
         let obs = self.obs_dict(py, sensors, images)?;
         PyTuple::new(py, [obs.into_any(), info.into_any()])
     }
@@ -527,7 +581,11 @@ impl PyVecEnv {
     }
 
     fn __repr__(&self) -> String {
-        format!("VecEnv(track={:?}, num_envs={}, reward={:?})", self.track.name, self.inner.num_envs(), self.reward_name)
+        let names: Vec<&str> = self.tracks.iter().map(|t| t.name.as_str()).collect();
+        match names.as_slice() {
+            [one] => format!("VecEnv(track={one:?}, num_envs={}, reward={:?})", self.inner.num_envs(), self.reward_name),
+            many => format!("VecEnv(tracks={many:?}, num_envs={}, reward={:?})", self.inner.num_envs(), self.reward_name),
+        }
     }
 }
 

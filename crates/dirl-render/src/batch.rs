@@ -44,8 +44,9 @@ pub fn draw_speed_bars(images: &mut [u8], width: u32, height: u32, speeds_kmh: &
     }
 }
 
-/// Renders the driver's view of every car of `envs` into `out` (N x 3 x H x W, resized), with
-/// the speed bar when `speed_bar`. `cameras` is scratch space kept between calls.
+/// Renders the driver's view of every car of `envs`, each on its own track (the renderer must
+/// have been made for the batch's tracks, in the same order: `BatchRenderer::with_tracks`),
+/// into `out` (N x 3 x H x W, resized), with the speed bar when `speed_bar`. `cameras` is scratch space kept between calls.
 pub fn render_batch(
     envs: &VecEnv,
     renderer: &mut crate::BatchRenderer,
@@ -55,7 +56,7 @@ pub fn render_batch(
 ) -> Result<(), crate::RenderError> {
     cameras_of(envs, cameras);
     out.resize(cameras.len() * renderer.image_bytes(), 0);
-    renderer.render(cameras, out)?;
+    renderer.render_on(cameras, envs.track_of(), out)?;
     if speed_bar {
         let speeds: Vec<f32> = envs.envs().iter().map(|e| e.sensors().speed_x as f32).collect();
         draw_speed_bars(out, renderer.width(), renderer.height(), &speeds);

@@ -87,8 +87,10 @@ pub enum RenderError {
     BadOutput { got: usize, expected: usize, views: usize, width: u32, height: u32 },
     #[error("camera {index}: {reason}")]
     BadCamera { index: usize, reason: String },
-    #[error("the track has no geometry to draw")]
+    #[error("the track has no geometry to draw (or no track was given)")]
     EmptyTrack,
+    #[error("bad track indices: {0}")]
+    BadTracks(String),
     #[error("graphics device error ({adapter}): {message}")]
     Device { adapter: String, message: String },
     #[error("reading the images back failed ({adapter}): {message}")]

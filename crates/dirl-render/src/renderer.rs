@@ -134,7 +134,15 @@ fn describe(info: &wgpu::AdapterInfo) -> String {
     }
 }
 
-/// Draws many first-person views of one track in one GPU submission.
+/// What a view of one track needs of its mesh: its chunks (index ranges into the shared
+/// buffers), the origin its vertices are relative to, and its length.
+struct TrackScene {
+    chunks: Vec<Chunk>,
+    origin: [f64; 3],
+    length: f32,
+}
+
+/// Draws many first-person views of one track, or of several, in one GPU submission.
 ///
 /// Built once per track (the mesh is uploaded then); [`BatchRenderer::render`] is then called
 /// every step with the cameras of all cars. The same cameras give the same bytes on the same
@@ -160,9 +168,8 @@ pub struct BatchRenderer {
     background_pipeline: wgpu::RenderPipeline,
     vertex_buffer: wgpu::Buffer,
     index_buffer: wgpu::Buffer,
-    chunks: Vec<Chunk>,
-    origin: [f64; 3],
-    track_length: f32,
+    /// One per track the renderer was made for; a view draws the chunks of its own track.
+    scenes: Vec<TrackScene>,
     look: Appearance,
     tan_x: f32,
     tan_y: f32,
@@ -175,6 +182,8 @@ pub struct BatchRenderer {
     detail_scratch: Vec<(u32, u32)>,
     range_ends: Vec<usize>,
     last_triangles: usize,
+    /// Whether views are culled (see [`BatchRenderer::set_culling`]).
+    culling: bool,
     errors: Arc<Mutex<Vec<String>>>,
 }
 
@@ -182,6 +191,13 @@ impl BatchRenderer {
     /// Builds the track mesh, picks an adapter, and allocates everything a batch of up to
     /// `max_views` views needs.
     pub fn new(track: &Track, max_views: usize, cfg: RenderConfig) -> Result<Self, RenderError> {
+        Self::with_tracks(&[track], max_views, cfg)
+    }
+
+    /// A renderer for views of several tracks in one batch ([`BatchRenderer::render_on`]
+    /// says which track each view is on): one vertex and one index buffer hold every track's
+    /// mesh, each relative to its own origin.
+    pub fn with_tracks(tracks: &[&Track], max_views: usize, cfg: RenderConfig) -> Result<Self, RenderError> {
         let (width, height) = (cfg.width, cfg.height);
         if width == 0 || height == 0 || width > MAX_SIDE || height > MAX_SIDE {
             return Err(RenderError::BadSize { width, height, reason: format!("each side must be in 1..={MAX_SIDE}") });
@@ -198,9 +214,25 @@ impl BatchRenderer {
             None => Appearance::torcs(),
             Some(seed) => Appearance::randomized(seed),
         };
-        let mesh: SceneMesh = scene::build(track, &look);
-        if mesh.indices.is_empty() {
+        if tracks.is_empty() {
             return Err(RenderError::EmptyTrack);
+        }
+        let mut mesh = SceneMesh { origin: [0.0; 3], vertices: Vec::new(), indices: Vec::new(), chunks: Vec::new() };
+        let mut scenes = Vec::with_capacity(tracks.len());
+        for track in tracks {
+            let m: SceneMesh = scene::build(track, &look);
+            if m.indices.is_empty() {
+                return Err(RenderError::EmptyTrack);
+            }
+            let (vbase, ibase) = (mesh.vertices.len() as u32, mesh.indices.len() as u32);
+            mesh.vertices.extend_from_slice(&m.vertices);
+            mesh.indices.extend(m.indices.iter().map(|&i| i + vbase));
+            let chunks = m
+                .chunks
+                .into_iter()
+                .map(|c| Chunk { first: c.first + ibase, detail_first: c.detail_first + ibase, ..c })
+                .collect();
+            scenes.push(TrackScene { chunks, origin: m.origin, length: track.length() as f32 });
         }
 
         // Auto: Vulkan's best adapter (a GPU before lavapipe); GL only where Vulkan has none.
@@ -425,9 +457,7 @@ impl BatchRenderer {
             vertex_buffer,
             index_buffer,
             scene_triangles: mesh.triangles(),
-            chunks: mesh.chunks,
-            origin: mesh.origin,
-            track_length: track.length() as f32,
+            scenes,
             look,
             tan_x,
             tan_y,
@@ -437,6 +467,7 @@ impl BatchRenderer {
             detail_scratch: Vec::new(),
             range_ends: Vec::with_capacity(max_views),
             last_triangles: 0,
+            culling: true,
             errors,
         })
     }
@@ -469,6 +500,20 @@ impl BatchRenderer {
         self.last_triangles
     }
 
+    /// Turns the per-view culling on (the default) or off. Off, every view draws every chunk
+    /// within the draw distances (main parts within `view::REACH` of the eye, detail parts
+    /// within `view::DETAIL_REACH`), whatever it looks at: the same images, only slower, unless
+    /// culling removed something visible. For tests (`tests/image_content.rs` compares the
+    /// two) and debugging.
+    pub fn set_culling(&mut self, on: bool) {
+        self.culling = on;
+    }
+
+    /// Whether views are culled (see [`set_culling`](Self::set_culling)).
+    pub fn culling(&self) -> bool {
+        self.culling
+    }
+
     /// Bytes of one image (`3 * height * width`).
     pub fn image_bytes(&self) -> usize {
         3 * self.width as usize * self.height as usize
@@ -479,6 +524,22 @@ impl BatchRenderer {
     /// `out[i * 3 * H * W..(i + 1) * 3 * H * W]`, channel `c`, row `y`, column `x` at
     /// `c * H * W + y * W + x` within it. `out.len()` must be `cameras.len() * 3 * H * W`.
     pub fn render(&mut self, cameras: &[Camera], out: &mut [u8]) -> Result<(), RenderError> {
+        self.draw(cameras, None, out)
+    }
+
+    /// [`BatchRenderer::render`] for a renderer made [`with_tracks`](Self::with_tracks): view
+    /// `i` is on track `track_of[i]` (an index into the tracks it was made with).
+    pub fn render_on(&mut self, cameras: &[Camera], track_of: &[usize], out: &mut [u8]) -> Result<(), RenderError> {
+        if track_of.len() != cameras.len() {
+            return Err(RenderError::BadTracks(format!("{} track indices for {} views", track_of.len(), cameras.len())));
+        }
+        if let Some((i, &k)) = track_of.iter().enumerate().find(|(_, k)| **k >= self.scenes.len()) {
+            return Err(RenderError::BadTracks(format!("view {i} is on track {k}, but the renderer has {}", self.scenes.len())));
+        }
+        self.draw(cameras, Some(track_of), out)
+    }
+
+    fn draw(&mut self, cameras: &[Camera], track_of: Option<&[usize]>, out: &mut [u8]) -> Result<(), RenderError> {
         let n = cameras.len();
         if n > self.max_views {
             return Err(RenderError::TooManyViews { requested: n, max: self.max_views });
@@ -502,7 +563,8 @@ impl BatchRenderer {
         self.ranges.clear();
         self.range_ends.clear();
         for (i, cam) in cameras.iter().enumerate() {
-            let f = view::frame(cam, self.origin).map_err(|reason| RenderError::BadCamera { index: i, reason })?;
+            let scene = &self.scenes[track_of.map_or(0, |t| t[i])];
+            let f = view::frame(cam, scene.origin).map_err(|reason| RenderError::BadCamera { index: i, reason })?;
             let u = ViewUniform {
                 view_proj: view::view_proj(&f, self.tan_x, self.tan_y).to_cols_array_2d(),
                 eye: v4(f.eye.to_array(), 1.0),
@@ -516,7 +578,11 @@ impl BatchRenderer {
             };
             let at = i * self.uniform_stride;
             self.uniform_bytes[at..at + std::mem::size_of::<ViewUniform>()].copy_from_slice(bytemuck::bytes_of(&u));
-            view::cull(&f, self.tan_x, self.tan_y, &self.chunks, self.track_length, &mut self.ranges, &mut self.detail_scratch);
+            if self.culling {
+                view::cull(&f, self.tan_x, self.tan_y, &scene.chunks, scene.length, &mut self.ranges, &mut self.detail_scratch);
+            } else {
+                view::within_reach(&f, &scene.chunks, &mut self.ranges, &mut self.detail_scratch);
+            }
             self.range_ends.push(self.ranges.len());
         }
         self.last_triangles = n + self.ranges.iter().map(|r| r.1 as usize).sum::<usize>() / 3;

@@ -174,11 +174,37 @@ pub(crate) fn cull(
     for c in chunks {
         let ahead = (c.s0 - s_cam).rem_euclid(track_length);
         let behind = (s_cam - c.s1).rem_euclid(track_length);
-        let on_the_way = ahead <= REACH || behind <= BEHIND;
+        let dbg = std::env::var("DBG_CULL").unwrap_or_default();
+        let on_the_way = ahead <= REACH || behind <= BEHIND || dbg.contains("noway");
         let limit = if on_the_way { REACH } else { OTHER_REACH };
         let d = Vec3::from_array(c.center) - f.eye;
         let near = d.length() - c.radius;
-        if near <= limit && planes.iter().all(|n| n.dot(d) <= c.radius) {
+        if near <= limit && (dbg.contains("nofrustum") || planes.iter().all(|n| n.dot(d) <= c.radius)) {
+            main.add(c.first, c.count);
+            if near <= DETAIL_REACH {
+                detail.push((c.detail_first, c.detail_count));
+            }
+        }
+    }
+    main.finish();
+    let mut merged = Merge::new(ranges);
+    for &(first, count) in detail.iter() {
+        merged.add(first, count);
+    }
+    merged.finish();
+}
+
+/// Appends to `ranges` the index ranges of every chunk within the draw distances of `f`,
+/// whatever the view's direction: main parts whose bounding sphere comes within [`REACH`] of
+/// the eye, detail parts within [`DETAIL_REACH`]. This is [`cull`] without its view-dependent
+/// tests (the frustum, and the nearer limit [`OTHER_REACH`] for other parts of the track): the
+/// reference that tests compare the culled images against. `detail` is scratch space.
+pub(crate) fn within_reach(f: &ViewFrame, chunks: &[Chunk], ranges: &mut Vec<(u32, u32)>, detail: &mut Vec<(u32, u32)>) {
+    detail.clear();
+    let mut main = Merge::new(ranges);
+    for c in chunks {
+        let near = (Vec3::from_array(c.center) - f.eye).length() - c.radius;
+        if near <= REACH {
             main.add(c.first, c.count);
             if near <= DETAIL_REACH {
                 detail.push((c.detail_first, c.detail_count));

@@ -105,6 +105,17 @@ impl EnvConfig {
         }
     }
 
+    /// The same settings on another track: its collision shapes and the expert's speed plan
+    /// (same expert parameters) are built for it.
+    pub fn with_track(&self, track: Track) -> EnvConfig {
+        EnvConfig {
+            shapes: Arc::new(TrackShapes::build(&track)),
+            expert: Arc::new(ExpertPlan::new(&track, self.expert.params)),
+            track: Arc::new(track),
+            ..self.clone()
+        }
+    }
+
     /// Replaces the expert (its speed plan is recomputed for the track).
     pub fn set_expert(&mut self, params: ExpertParams) {
         self.expert = Arc::new(ExpertPlan::new(&self.track, params));
@@ -206,6 +217,13 @@ impl Env {
 
     pub fn config(&self) -> &Arc<EnvConfig> {
         &self.cfg
+    }
+
+    /// Moves the car to another configuration (another track, for a multi-track batch) and
+    /// starts a new episode there (`seed` as in [`Env::reset`]).
+    pub fn set_config(&mut self, cfg: Arc<EnvConfig>, seed: Option<u64>) {
+        self.cfg = cfg;
+        self.reset(seed);
     }
 
     /// Starts a new episode; `seed` re-seeds this car's random generator.

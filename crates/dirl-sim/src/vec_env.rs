@@ -5,6 +5,10 @@
 //! [`VecEnv::step`] resets that car (its action is ignored) and returns the first
 //! observation of the new episode with reward 0 and both flags false.
 //!
+//! Cars may drive different tracks in one batch ([`VecEnv::with_tracks`]): each car has the
+//! configuration of its track, a multi-track batch is stepped exactly as a single-track one,
+//! and [`VecEnv::set_track`] moves a car to another track of the batch (for curricula).
+//!
 //! Determinism: each car owns its world and its random generator (seeded from the batch seed
 //! and its index), and writes only its own rows of the outputs, so results do not depend on
 //! the number of threads or on how rayon splits the work.
@@ -28,6 +32,19 @@ pub fn env_seed(seed: u64, index: usize) -> u64 {
     z ^ (z >> 31)
 }
 
+fn check_num_envs(num_envs: usize) -> Result<()> {
+    if num_envs == 0 || num_envs > MAX_ENVS {
+        return Err(SimError::invalid(format!("num_envs must be in 1..={MAX_ENVS}, got {num_envs}")));
+    }
+    Ok(())
+}
+
+/// The round-robin assignment of `num_envs` cars to `num_tracks` tracks: car i drives track
+/// `i % num_tracks`.
+pub fn round_robin(num_envs: usize, num_tracks: usize) -> Vec<usize> {
+    (0..num_envs).map(|i| i % num_tracks.max(1)).collect()
+}
+
 /// Per-car outputs of a step, one row per car. The binding crate points these at the numpy
 /// arrays it returns.
 pub struct StepOutputs<'a> {
@@ -40,6 +57,9 @@ pub struct StepOutputs<'a> {
 
 pub struct VecEnv {
     envs: Vec<Env>,
+    /// One configuration per track of the batch; car i drives `configs[track_of[i]]`.
+    configs: Vec<Arc<EnvConfig>>,
+    track_of: Vec<usize>,
     /// Cars whose episode ended on the last step, to be reset on the next.
     pending_reset: Vec<bool>,
     pool: rayon::ThreadPool,
@@ -47,11 +67,25 @@ pub struct VecEnv {
 }
 
 impl VecEnv {
-    /// `threads`: worker threads (None: one per core).
+    /// `num_envs` cars on the track of `cfg`. `threads`: worker threads (None: one per core).
     pub fn new(cfg: EnvConfig, num_envs: usize, seed: u64, threads: Option<usize>) -> Result<Self> {
-        cfg.validate()?;
-        if num_envs == 0 || num_envs > MAX_ENVS {
-            return Err(SimError::invalid(format!("num_envs must be in 1..={MAX_ENVS}, got {num_envs}")));
+        check_num_envs(num_envs)?;
+        Self::with_tracks(vec![cfg], vec![0; num_envs], seed, threads)
+    }
+
+    /// Cars on several tracks in one batch: `configs` holds one configuration per track, and
+    /// car i drives `configs[track_of[i]]` (see [`round_robin`] for the usual assignment).
+    pub fn with_tracks(configs: Vec<EnvConfig>, track_of: Vec<usize>, seed: u64, threads: Option<usize>) -> Result<Self> {
+        if configs.is_empty() {
+            return Err(SimError::invalid("a batch needs at least one track"));
+        }
+        for cfg in &configs {
+            cfg.validate()?;
+        }
+        let num_envs = track_of.len();
+        check_num_envs(num_envs)?;
+        if let Some((car, &k)) = track_of.iter().enumerate().find(|(_, k)| **k >= configs.len()) {
+            return Err(SimError::invalid(format!("car {car} is assigned track {k}, but the batch has {} tracks", configs.len())));
         }
         let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
         if threads == 0 || threads > 1024 {
@@ -62,17 +96,55 @@ impl VecEnv {
             .thread_name(|i| format!("dirl-env-{i}"))
             .build()
             .map_err(|e| SimError::invalid(format!("cannot start {threads} threads: {e}")))?;
-        let cfg = Arc::new(cfg);
-        let envs = pool.install(|| (0..num_envs).into_par_iter().map(|i| Env::new(cfg.clone(), env_seed(seed, i))).collect());
-        Ok(VecEnv { envs, pending_reset: vec![false; num_envs], pool, seed })
+        let configs: Vec<Arc<EnvConfig>> = configs.into_iter().map(Arc::new).collect();
+        let envs = pool.install(|| {
+            track_of.par_iter().enumerate().map(|(i, &k)| Env::new(configs[k].clone(), env_seed(seed, i))).collect()
+        });
+        Ok(VecEnv { envs, configs, track_of, pending_reset: vec![false; num_envs], pool, seed })
     }
 
     pub fn num_envs(&self) -> usize {
         self.envs.len()
     }
 
+    /// The configuration of the batch's first track (the only one of a single-track batch).
     pub fn config(&self) -> &Arc<EnvConfig> {
-        self.envs[0].config()
+        &self.configs[0]
+    }
+
+    /// One configuration per track of the batch.
+    pub fn configs(&self) -> &[Arc<EnvConfig>] {
+        &self.configs
+    }
+
+    /// The track index of each car (into [`VecEnv::configs`]).
+    pub fn track_of(&self) -> &[usize] {
+        &self.track_of
+    }
+
+    /// Moves car `index` to track `track` of the batch and starts a new episode there (its
+    /// pending auto-reset, if any, is consumed by this).
+    pub fn set_track(&mut self, index: usize, track: usize) -> Result<()> {
+        if index >= self.envs.len() {
+            return Err(SimError::invalid(format!("car {index} does not exist: the batch has {} cars", self.envs.len())));
+        }
+        if track >= self.configs.len() {
+            return Err(SimError::invalid(format!("track {track} does not exist: the batch has {} tracks", self.configs.len())));
+        }
+        self.track_of[index] = track;
+        self.pending_reset[index] = false;
+        self.envs[index].set_config(self.configs[track].clone(), None);
+        Ok(())
+    }
+
+    fn check_track_of(&self, track_of: &[usize]) -> Result<()> {
+        if track_of.len() != self.envs.len() {
+            return Err(SimError::invalid(format!("track_of must hold {} track indices, got {}", self.envs.len(), track_of.len())));
+        }
+        if let Some((car, &k)) = track_of.iter().enumerate().find(|(_, k)| **k >= self.configs.len()) {
+            return Err(SimError::invalid(format!("car {car} is assigned track {k}, but the batch has {} tracks", self.configs.len())));
+        }
+        Ok(())
     }
 
     pub fn envs(&self) -> &[Env] {
@@ -89,7 +161,16 @@ impl VecEnv {
         self.seed
     }
 
-    /// Resets every car; with `seed`, re-seeds the batch (car i gets `env_seed(seed, i)`).
+    /// [`VecEnv::reset`], with every car first moved to the track `track_of[i]` (for curricula).
+    pub fn reset_on(&mut self, seed: Option<u64>, track_of: &[usize], out: StepOutputs<'_>) -> Result<()> {
+        self.check_track_of(track_of)?;
+        self.track_of.copy_from_slice(track_of);
+        self.reset(seed, out);
+        Ok(())
+    }
+
+    /// Resets every car (on its track of [`VecEnv::track_of`]); with `seed`, re-seeds the
+    /// batch (car i gets `env_seed(seed, i)`).
     pub fn reset(&mut self, seed: Option<u64>, out: StepOutputs<'_>) {
         if let Some(s) = seed {
             self.seed = s;
@@ -97,6 +178,7 @@ impl VecEnv {
         let base = seed;
         self.pending_reset.iter_mut().for_each(|p| *p = false);
         let StepOutputs { sensors, rewards, terminated, truncated, infos } = out;
+        let (configs, track_of) = (&self.configs, &self.track_of);
         self.pool.install(|| {
             self.envs
                 .par_iter_mut()
@@ -104,7 +186,13 @@ impl VecEnv {
                 .zip(infos.par_iter_mut())
                 .enumerate()
                 .for_each(|(i, ((env, sens), info))| {
-                    env.reset(base.map(|s| env_seed(s, i)));
+                    let seed = base.map(|s| env_seed(s, i));
+                    let cfg = &configs[track_of[i]];
+                    if Arc::ptr_eq(env.config(), cfg) {
+                        env.reset(seed);
+                    } else {
+                        env.set_config(cfg.clone(), seed);
+                    }
                     env.sensors().write(sens);
                     *info = *env.info();
                 });
