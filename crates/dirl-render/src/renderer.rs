@@ -135,11 +135,10 @@ fn describe(info: &wgpu::AdapterInfo) -> String {
 }
 
 /// What a view of one track needs of its mesh: its chunks (index ranges into the shared
-/// buffers), the origin its vertices are relative to, and its length.
+/// buffers) and the origin its vertices are relative to.
 struct TrackScene {
     chunks: Vec<Chunk>,
     origin: [f64; 3],
-    length: f32,
 }
 
 /// Draws many first-person views of one track, or of several, in one GPU submission.
@@ -232,7 +231,7 @@ impl BatchRenderer {
                 .into_iter()
                 .map(|c| Chunk { first: c.first + ibase, detail_first: c.detail_first + ibase, ..c })
                 .collect();
-            scenes.push(TrackScene { chunks, origin: m.origin, length: track.length() as f32 });
+            scenes.push(TrackScene { chunks, origin: m.origin });
         }
 
         // Auto: Vulkan's best adapter (a GPU before lavapipe); GL only where Vulkan has none.
@@ -500,11 +499,11 @@ impl BatchRenderer {
         self.last_triangles
     }
 
-    /// Turns the per-view culling on (the default) or off. Off, every view draws every chunk
-    /// within the draw distances (main parts within `view::REACH` of the eye, detail parts
-    /// within `view::DETAIL_REACH`), whatever it looks at: the same images, only slower, unless
-    /// culling removed something visible. For tests (`tests/image_content.rs` compares the
-    /// two) and debugging.
+    /// Turns the per-view frustum culling on (the default) or off. Off, every view draws
+    /// every chunk within the draw distances (main parts within [`view::REACH`] of the eye,
+    /// detail parts within [`view::DETAIL_REACH`]) whatever it looks at: the same images,
+    /// only slower, unless culling removed something visible. For tests
+    /// (`tests/image_content.rs` compares the two) and debugging.
     pub fn set_culling(&mut self, on: bool) {
         self.culling = on;
     }
@@ -578,11 +577,7 @@ impl BatchRenderer {
             };
             let at = i * self.uniform_stride;
             self.uniform_bytes[at..at + std::mem::size_of::<ViewUniform>()].copy_from_slice(bytemuck::bytes_of(&u));
-            if self.culling {
-                view::cull(&f, self.tan_x, self.tan_y, &scene.chunks, scene.length, &mut self.ranges, &mut self.detail_scratch);
-            } else {
-                view::within_reach(&f, &scene.chunks, &mut self.ranges, &mut self.detail_scratch);
-            }
+            view::cull(&f, self.tan_x, self.tan_y, &scene.chunks, self.culling, &mut self.ranges, &mut self.detail_scratch);
             self.range_ends.push(self.ranges.len());
         }
         self.last_triangles = n + self.ranges.iter().map(|r| r.1 as usize).sum::<usize>() / 3;

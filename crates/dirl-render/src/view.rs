@@ -6,16 +6,11 @@ use glam::{DQuat, DVec3, Mat4, Vec3, Vec4};
 
 use crate::scene::Chunk;
 
-/// Chunks of the track ahead farther than this from the eye are not drawn (m); the fog
-/// hides the cut.
+/// Chunks farther than this from the eye are not drawn (m); the fog hides the cut.
 pub const REACH: f32 = 160.0;
-/// Chunks of other parts of the track are drawn only this near (m).
-pub const OTHER_REACH: f32 = 50.0;
 /// The detail parts of chunks (edge lines, red kerb blocks, posts, boards) are drawn only
 /// this near (m).
 pub const DETAIL_REACH: f32 = 60.0;
-/// Chunks this far behind the camera along the track still count as the track ahead (m).
-const BEHIND: f32 = 15.0;
 /// Near and far clip planes (m).
 pub const NEAR: f32 = 0.2;
 pub const FAR: f32 = REACH + 120.0;
@@ -133,22 +128,23 @@ pub(crate) fn view_proj(f: &ViewFrame, tx: f32, ty: f32) -> Mat4 {
     proj * view
 }
 
-/// Appends to `ranges` the index ranges (first, count) of the chunks that `f` can see.
-///
-/// The chunk nearest to the eye gives the camera's place along the track. Chunks from just
-/// behind it to [`REACH`] metres ahead along the track are drawn when within [`REACH`] of the
-/// eye; chunks of other parts of the track (across a hairpin, the far side of an oval) only
-/// within [`OTHER_REACH`] (farther ones are mostly hidden behind the barriers and the fog).
-/// Every chunk must also touch the view frustum (its bounding sphere against the four side
-/// planes and the eye's plane). Neighbouring chunks merge into one range.
+/// Appends to `ranges` the index ranges (first, count) of the chunks that `f` draws: main
+/// parts whose bounding sphere comes within [`REACH`] of the eye, detail parts within
+/// [`DETAIL_REACH`], and, when `frustum`, only chunks whose sphere touches the view frustum
+/// (the four side planes and the eye's plane). Neighbouring chunks merge into one range.
 /// `detail` is scratch space for the detail ranges.
-#[allow(clippy::too_many_arguments)]
+///
+/// Nothing else is left out: chunks of other parts of the track (across a hairpin, the far
+/// side of an oval, behind a car that has spun) are drawn as far as those ahead, since their
+/// trees, barriers and road show over the barriers and through the fog. Without `frustum`
+/// every chunk within reach is drawn whatever the view looks at: the reference that tests
+/// compare the culled images against ([`crate::BatchRenderer::set_culling`]).
 pub(crate) fn cull(
     f: &ViewFrame,
     tx: f32,
     ty: f32,
     chunks: &[Chunk],
-    track_length: f32,
+    frustum: bool,
     ranges: &mut Vec<(u32, u32)>,
     detail: &mut Vec<(u32, u32)>,
 ) {
@@ -161,50 +157,11 @@ pub(crate) fn cull(
         (-f.up - ty * f.fwd).normalize(),
         -f.fwd,
     ];
-    let mut nearest = (f32::INFINITY, 0usize);
-    for (k, c) in chunks.iter().enumerate() {
-        let d = (Vec3::from_array(c.center) - f.eye).length_squared();
-        if d < nearest.0 {
-            nearest = (d, k);
-        }
-    }
-    let here = &chunks[nearest.1];
-    let s_cam = here.s0;
     let mut main = Merge::new(ranges);
     for c in chunks {
-        let ahead = (c.s0 - s_cam).rem_euclid(track_length);
-        let behind = (s_cam - c.s1).rem_euclid(track_length);
-        let dbg = std::env::var("DBG_CULL").unwrap_or_default();
-        let on_the_way = ahead <= REACH || behind <= BEHIND || dbg.contains("noway");
-        let limit = if on_the_way { REACH } else { OTHER_REACH };
         let d = Vec3::from_array(c.center) - f.eye;
         let near = d.length() - c.radius;
-        if near <= limit && (dbg.contains("nofrustum") || planes.iter().all(|n| n.dot(d) <= c.radius)) {
-            main.add(c.first, c.count);
-            if near <= DETAIL_REACH {
-                detail.push((c.detail_first, c.detail_count));
-            }
-        }
-    }
-    main.finish();
-    let mut merged = Merge::new(ranges);
-    for &(first, count) in detail.iter() {
-        merged.add(first, count);
-    }
-    merged.finish();
-}
-
-/// Appends to `ranges` the index ranges of every chunk within the draw distances of `f`,
-/// whatever the view's direction: main parts whose bounding sphere comes within [`REACH`] of
-/// the eye, detail parts within [`DETAIL_REACH`]. This is [`cull`] without its view-dependent
-/// tests (the frustum, and the nearer limit [`OTHER_REACH`] for other parts of the track): the
-/// reference that tests compare the culled images against. `detail` is scratch space.
-pub(crate) fn within_reach(f: &ViewFrame, chunks: &[Chunk], ranges: &mut Vec<(u32, u32)>, detail: &mut Vec<(u32, u32)>) {
-    detail.clear();
-    let mut main = Merge::new(ranges);
-    for c in chunks {
-        let near = (Vec3::from_array(c.center) - f.eye).length() - c.radius;
-        if near <= REACH {
+        if near <= REACH && (!frustum || planes.iter().all(|n| n.dot(d) <= c.radius)) {
             main.add(c.first, c.count);
             if near <= DETAIL_REACH {
                 detail.push((c.detail_first, c.detail_count));
