@@ -4,7 +4,7 @@ observations, stepped the way its users step it: a SyncVectorEnv), with the shar
 step spent in physics and in drawing + readback. `--action-repeat k` also times steps that hold
 their action for k control steps (one image per step) and reports simulated 20 ms control
 steps per second for both. `--tracks a,b,...` also times one batch whose cars drive all those
-tracks (round-robin) against a batch on the first track alone, at the largest N.
+tracks (round-robin) against a batch on each track alone, at the largest N.
 
     python benches/python/bench_env.py [--repeats 3] [--seconds 3] [--action-repeat 4] [--tracks ...]
 """
@@ -82,16 +82,26 @@ def main() -> None:
             r1, rk = statistics.median(one), statistics.median(rep)
             print(f"| {n} | {r1:,.0f} | {rk:,.0f} | {k * rk:,.0f} | {k * rk / r1:.2f}x |", flush=True)
     if a.tracks:
+        # The same N cars as one batch over all the tracks, against a batch on each track alone
+        # (tracks differ in triangles a view and in barrier shapes): the multi-track batch
+        # should cost what its cars cost on their own tracks, i.e. the harmonic mean of the
+        # single-track rates.
         tracks, n = a.tracks.split(","), max(sizes)
-        one, many = [], []
-        for _ in range(a.repeats):  # interleaved, so that both see the same machine load
-            one.append(bench_dirl(n, a.seconds, tracks=tracks[:1]))
+        single = {t: [] for t in tracks}
+        many = []
+        for _ in range(a.repeats):  # interleaved, so that all see the same machine load
+            for t in tracks:
+                single[t].append(bench_dirl(n, a.seconds, tracks=[t]))
             many.append(bench_dirl(n, a.seconds, tracks=tracks))
-        r1, rm = statistics.median(one), statistics.median(many)
-        print(f"| N | rendered steps/s, {tracks[0]} | {len(tracks)} tracks in one batch | ratio |")
-        print("|---:|---:|---:|---:|")
-        print(f"| {n} | {r1:,.0f} | {rm:,.0f} | {rm / r1:.2f}x |", flush=True)
-
+        rates = {t: statistics.median(v) for t, v in single.items()}
+        hmean = len(rates) / sum(1 / r for r in rates.values())
+        rm = statistics.median(many)
+        print("| track (N = %d, alone) | rendered steps/s |" % n)
+        print("|---|---:|")
+        for t, r in rates.items():
+            print(f"| {t.rsplit('/', 1)[-1]} | {r:,.0f} |")
+        print(f"| harmonic mean of the {len(tracks)} | {hmean:,.0f} |")
+        print(f"| **all {len(tracks)} in one batch** | **{rm:,.0f}** ({rm / hmean:.2f}x the harmonic mean) |", flush=True)
 
 if __name__ == "__main__":
     main()
