@@ -1,4 +1,8 @@
 """Camera images through the Python API: shapes, content, determinism, options."""
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -70,3 +74,49 @@ def test_view_tool_writes_gif_grid_and_map(tmp_path):
     gif = Image.open(out)
     assert gif.n_frames == 12 and gif.size == (192, 192)
     assert (tmp_path / "lap_grid.png").is_file() and (tmp_path / "lap_map.png").is_file()
+
+
+# One process's images: 8 cars for 15 steps of their expert on dirl-technical, hashed, with the
+# number of the rasteriser's threads (Mesa names them llvmpipe-N) and the render adapter.
+_RUN_AND_HASH = r"""
+import hashlib, os, sys
+import dirl
+threads, backend = int(sys.argv[1]), sys.argv[2] or None
+env = dirl.VecEnv("dirl-technical", num_envs=8, seed=5, threads=threads, random_start=True, render_backend=backend)
+obs, _ = env.reset(seed=5)
+digest = hashlib.sha256(obs["image"].tobytes())
+for _ in range(15):
+    obs, *_ = env.step(env.expert_actions())
+    digest.update(obs["image"].tobytes())
+names = []
+for task in os.listdir("/proc/self/task"):
+    try:
+        with open(f"/proc/self/task/{task}/comm") as f:
+            names.append(f.read().strip())
+    except OSError:
+        pass
+print(digest.hexdigest(), sum(n.startswith("llvmpipe") for n in names), round(float(obs["image"].std()), 2), env.render_adapter, sep="|")
+"""
+
+
+@pytest.mark.parametrize("backend", ["", "gl"], ids=["default-backend", "gl"])
+def test_images_identical_whatever_the_rasteriser_and_physics_threads(backend):
+    """Mesa's software rasterisers (llvmpipe, lavapipe) read LP_NUM_THREADS when the driver
+    loads, so each count runs in its own process: the same cars give the same image bytes with
+    0 (rasterising in the calling thread), 1, 2 and 4 rasteriser threads, and with 1 or 2
+    physics threads. On software rendering the test checks the driver started the threads asked for."""
+    runs = {}
+    for lp, threads in [(1, 1), (2, 2), (4, 1), (0, 2)]:
+        env = dict(os.environ, LP_NUM_THREADS=str(lp), NODEVICE_SELECT="1")
+        p = subprocess.run([sys.executable, "-c", _RUN_AND_HASH, str(threads), backend], env=env,
+                           capture_output=True, text=True, timeout=120)
+        if p.returncode != 0 and backend and "no graphics adapter" in p.stderr:
+            pytest.skip(f"no {backend} adapter: {p.stderr.strip().splitlines()[-1]}")
+        assert p.returncode == 0, p.stderr
+        digest, rasterisers, std, adapter = p.stdout.strip().splitlines()[-1].split("|")
+        assert float(std) > 10, f"flat images ({std})"
+        if "llvmpipe" in adapter:
+            assert int(rasterisers) == lp, f"LP_NUM_THREADS={lp} but {rasterisers} llvmpipe threads ({adapter})"
+        runs[(lp, threads)] = digest
+    print(adapter, runs)
+    assert len(set(runs.values())) == 1, f"images differ between thread counts ({adapter}): {runs}"

@@ -3,37 +3,15 @@
 //! Without any adapter these tests fail with the reason when `CI=true`, and print
 //! `SKIP: ...` and pass otherwise.
 
+mod common;
+
+use common::{curve_track, render, renderer};
 use dirl_render::{BatchRenderer, Camera, RenderConfig, RenderError};
 use dirl_sim::Track;
 
 const W: usize = 64;
 const H: usize = 64;
 const PLANE: usize = W * H;
-
-fn in_ci() -> bool {
-    std::env::var("CI").map(|v| v == "true" || v == "1").unwrap_or(false)
-}
-
-/// A renderer, or None (after printing why) where there is no adapter outside CI.
-fn renderer(track: &Track, max_views: usize, cfg: RenderConfig) -> Option<BatchRenderer> {
-    match BatchRenderer::new(track, max_views, cfg) {
-        Ok(r) => Some(r),
-        Err(e @ RenderError::NoAdapter { .. }) => {
-            if in_ci() {
-                panic!("CI=true and no graphics adapter: {e}");
-            }
-            println!("SKIP: {e}");
-            None
-        }
-        Err(e) => panic!("BatchRenderer::new failed: {e}"),
-    }
-}
-
-fn render(r: &mut BatchRenderer, cams: &[Camera]) -> Vec<u8> {
-    let mut out = vec![0u8; cams.len() * r.image_bytes()];
-    r.render(cams, &mut out).unwrap();
-    out
-}
 
 /// Mean colour of a rectangle of one channel-first image.
 fn mean_rgb(img: &[u8], x0: usize, x1: usize, y0: usize, y1: usize) -> [f64; 3] {
@@ -90,29 +68,6 @@ fn moving_forward_changes_the_image() {
     let (a, b) = out.split_at(3 * PLANE);
     let d = mean_abs_diff(a, b);
     assert!(d > 0.5, "6 m forward changed the image by only {d}");
-}
-
-fn curve_track(dir: &str) -> Track {
-    let xml = format!(
-        r#"<?xml version="1.0" encoding="UTF-8"?>
-<params name="test" type="param" mode="mw">
-  <section name="Header"><attstr name="name" val="test-{dir}"/><attstr name="category" val="road"/></section>
-  <section name="Main Track">
-    <attnum name="width" unit="m" val="12"/>
-    <attnum name="profil steps length" unit="m" val="10"/>
-    <section name="Left Side"><attnum name="width" unit="m" val="5"/></section>
-    <section name="Right Side"><attnum name="width" unit="m" val="5"/></section>
-    <section name="Left Barrier"><attstr name="style" val="wall"/></section>
-    <section name="Right Barrier"><attstr name="style" val="wall"/></section>
-    <section name="Track Segments">
-      <section name="a"><attstr name="type" val="str"/><attnum name="lg" unit="m" val="100"/></section>
-      <section name="b"><attstr name="type" val="{dir}"/><attnum name="radius" unit="m" val="40"/><attnum name="arc" unit="deg" val="90"/></section>
-      <section name="c"><attstr name="type" val="str"/><attnum name="lg" unit="m" val="150"/></section>
-    </section>
-  </section>
-</params>"#
-    );
-    Track::from_xml(&xml, &format!("test-{dir}")).unwrap()
 }
 
 #[test]
