@@ -76,6 +76,22 @@ def test_view_tool_writes_gif_grid_and_map(tmp_path):
     assert (tmp_path / "lap_grid.png").is_file() and (tmp_path / "lap_map.png").is_file()
 
 
+def test_view_tool_shows_a_track_file_with_randomisation_off_or_on(tmp_path, shared_track):
+    """`python -m dirl.view` takes a track file and `--appearance-seed`: dirt-1's road is dirt
+    brown in the fixed look, and the seed changes the colours."""
+    from dirl import view
+
+    path = str(shared_track("dirt-1"))
+    fixed, _, _ = view.record(path, steps=20, every=10, size=64)
+    seeded, _, _ = view.record(path, steps=20, every=10, size=64, appearance_seed=5)
+    r, g, b = fixed[0][54:60, 24:40].reshape(-1, 3).astype(int).mean(0)
+    assert r > g + 15 and g > b + 15, f"dirt-1's road is not dirt brown: {(r, g, b)}"
+    assert np.abs(fixed[0].astype(int) - seeded[0]).mean() > 3
+    out = tmp_path / "dirt.gif"
+    view.main(["--track", path, "--appearance-seed", "5", "--out", str(out), "--steps", "20", "--every", "10"])
+    assert out.is_file() and (tmp_path / "dirt_grid.png").is_file()
+
+
 # One process's images: 8 cars for 15 steps of their expert on dirl-technical, hashed, with the
 # number of the rasteriser's threads (Mesa names them llvmpipe-N) and the render adapter.
 _RUN_AND_HASH = r"""

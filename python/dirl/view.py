@@ -1,6 +1,11 @@
 """`python -m dirl.view`: the expert drives a lap and the camera's frames are recorded.
 
     python -m dirl.view --track g-track-1 --out lap.gif [--grid frames.png] [--overhead map.png]
+    python -m dirl.view --track /path/to/track.xml --appearance-seed 7
+
+`--track` takes any track: a built-in or installed TORCS name (`dirl.list_tracks()`) or a
+track file. The colours are the fixed look (the surfaces the track file names) unless
+`--appearance-seed N` draws them from seed N (the `appearance_seed` domain randomisation).
 
 Writes an animated GIF of what the car's camera sees (and an MP4 next to it when `ffmpeg` is
 installed), a PNG grid of frames, and an overhead view of the track with the driven path.
@@ -17,8 +22,9 @@ import numpy as np
 import dirl
 
 
-def record(track: str, steps: int, every: int, size: int, seed: int = 0):
-    env = dirl.VecEnv(track, num_envs=1, seed=seed, image_size=(size, size), max_steps=steps + 1)
+def record(track: str, steps: int, every: int, size: int, seed: int = 0, appearance_seed: int | None = None):
+    env = dirl.VecEnv(track, num_envs=1, seed=seed, image_size=(size, size), max_steps=steps + 1,
+                      appearance_seed=appearance_seed)
     obs, _ = env.reset(seed=seed)
     frames, path = [], []
     for i in range(steps):
@@ -72,7 +78,9 @@ def save_grid(frames, path: Path, n: int = 16) -> None:
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m dirl.view", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--track", default=dirl.DEFAULT_TRACK)
+    p.add_argument("--track", default=dirl.DEFAULT_TRACK, help="track name or TORCS track file")
+    p.add_argument("--appearance-seed", type=int, default=None, metavar="N",
+                   help="randomise the colours and light from seed N (default: the fixed look)")
     p.add_argument("--out", default="lap.gif", help="animated GIF of the camera's frames")
     p.add_argument("--grid", default="", help="PNG grid of frames (default: <out>_grid.png)")
     p.add_argument("--overhead", default="", help="PNG overhead map with the path (default: <out>_map.png)")
@@ -83,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
     a = p.parse_args(argv)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    frames, path, track = record(a.track, a.steps, a.every, a.size)
+    frames, path, track = record(a.track, a.steps, a.every, a.size, appearance_seed=a.appearance_seed)
     fps = max(1, round(50 / a.every))
     save_gif(frames, out, a.scale, fps)
     mp4 = out.with_suffix(".mp4")

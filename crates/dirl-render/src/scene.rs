@@ -11,7 +11,7 @@
 use bytemuck::{Pod, Zeroable};
 use dirl_sim::Track;
 use dirl_sim::physics::barrier_offsets;
-use dirl_sim::track::CenterPose;
+use dirl_sim::track::{BarrierStyle, BorderStyle, CenterPose, SegmentLook, SideLook};
 
 /// Target length of a chunk along the track (m).
 pub const CHUNK_LENGTH: f64 = 20.0;
@@ -72,6 +72,17 @@ pub struct Appearance {
     /// Unit vector towards the light (world frame).
     pub light: [f32; 3],
     pub ambient: f32,
+    /// Colours of the further surfaces a track file may name (see [`MATERIAL_WORDS`]).
+    pub concrete: Rgb,
+    pub dirt: Rgb,
+    pub gravel: Rgb,
+    pub snow: Rgb,
+    /// Tyre walls.
+    pub tires: Rgb,
+    /// Straw-bale walls.
+    pub straw: Rgb,
+    /// Wooden barriers.
+    pub wood: Rgb,
 }
 
 fn rgb(r: u8, g: u8, b: u8) -> Rgb {
@@ -100,6 +111,128 @@ impl SplitMix {
     }
     fn range(&mut self, lo: f32, hi: f32) -> f32 {
         lo + (hi - lo) * self.unit()
+    }
+}
+
+/// What a TORCS surface is made of, as far as its colour goes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Material {
+    Asphalt,
+    Concrete,
+    Dirt,
+    Gravel,
+    Sand,
+    Grass,
+    Snow,
+    /// Kerbs: red blocks on a white band.
+    Kerb,
+    /// Concrete walls.
+    Wall,
+    /// Metal barriers: armco, fences, rails.
+    Fence,
+    Tires,
+    Straw,
+    Wood,
+    /// Bushes and trees.
+    Bushes,
+}
+
+/// The surface names of TORCS track files, mapped to what they are by the words in them.
+/// TORCS defines the surfaces in `data/tracks/surfaces.xml` (and some files add their own,
+/// with textures); dirl reads neither, only the names, which say what a surface is. The
+/// table covers every name used by the 38 tracks of Debian's torcs-data.
+///
+/// A name is matched in two passes. First the words of kerbs and barriers, anywhere in the
+/// name, in this table's order (`gcurb-5cm-grass` is a kerb, `tire-wall-e3` tyres,
+/// `barrier-wooden` wood): their names often also name the ground they stand on. Then
+/// the ground words, of which the one that starts earliest in the name wins:
+/// `tar-grass3-r` is asphalt with a grass edge, `dirt-grass` dirt, `grass-border-e2`
+/// grass. A name with none of the words (`landscape1`) keeps the renderer's own look for
+/// that place (asphalt road, grass side, the barrier's style).
+///
+/// | words | material | colour (RGB, fixed look) |
+/// |---|---|---|
+/// | curb, kerb | [`Material::Kerb`] | red 205,32,32 on white 242,242,242 |
+/// | tire, tyre | [`Material::Tires`] | 38,38,40 |
+/// | straw | [`Material::Straw`] | 214,188,112 |
+/// | wood | [`Material::Wood`] | 128,90,56 |
+/// | bush | [`Material::Bushes`] | 30,92,38 (the trees' colour) |
+/// | wall, pub | [`Material::Wall`] | 190,190,184 |
+/// | fence, armco, barrier, metal, wire, rail | [`Material::Fence`] | 120,132,146 |
+/// | asphalt, tar, road, pit, bridge | [`Material::Asphalt`] | 96,96,102 |
+/// | conc(rete), tile | [`Material::Concrete`] | 168,166,158 |
+/// | dirt, mud | [`Material::Dirt`] | 136,102,68 |
+/// | gravel | [`Material::Gravel`] | 156,146,128 |
+/// | sand | [`Material::Sand`] | 206,186,128 |
+/// | grass | [`Material::Grass`] | 72,132,52 |
+/// | snow, ice | [`Material::Snow`] | 236,240,245 |
+///
+/// With `appearance_seed`, every colour is drawn around these ([`Appearance::randomized`]).
+pub const MATERIAL_WORDS: &[(&str, Material)] = &[
+    ("curb", Material::Kerb),
+    ("kerb", Material::Kerb),
+    ("tire", Material::Tires),
+    ("tyre", Material::Tires),
+    ("straw", Material::Straw),
+    ("wood", Material::Wood),
+    ("bush", Material::Bushes),
+    ("wall", Material::Wall),
+    ("pub", Material::Wall),
+    ("fence", Material::Fence),
+    ("armco", Material::Fence),
+    ("barrier", Material::Fence),
+    ("metal", Material::Fence),
+    ("wire", Material::Fence),
+    ("rail", Material::Fence),
+];
+
+/// The ground words of [`MATERIAL_WORDS`]'s second pass (the earliest in a name wins).
+pub const GROUND_WORDS: &[(&str, Material)] = &[
+    ("asphalt", Material::Asphalt),
+    ("tar", Material::Asphalt),
+    ("road", Material::Asphalt),
+    ("pit", Material::Asphalt),
+    ("bridge", Material::Asphalt),
+    ("conc", Material::Concrete),
+    ("tile", Material::Concrete),
+    ("dirt", Material::Dirt),
+    ("mud", Material::Dirt),
+    ("gravel", Material::Gravel),
+    ("sand", Material::Sand),
+    ("grass", Material::Grass),
+    ("snow", Material::Snow),
+    ("ice", Material::Snow),
+];
+
+/// What the surface `name` is made of (see [`MATERIAL_WORDS`]); `None` when its name does
+/// not say.
+pub fn classify_surface(name: &str) -> Option<Material> {
+    let name = name.to_ascii_lowercase();
+    if let Some(&(_, m)) = MATERIAL_WORDS.iter().find(|(w, _)| name.contains(w)) {
+        return Some(m);
+    }
+    GROUND_WORDS.iter().filter_map(|&(w, m)| name.find(w).map(|at| (at, m))).min_by_key(|&(at, _)| at).map(|(_, m)| m)
+}
+
+impl Appearance {
+    /// The colour of `material`.
+    pub fn material(&self, material: Material) -> Rgb {
+        match material {
+            Material::Asphalt => self.asphalt,
+            Material::Concrete => self.concrete,
+            Material::Dirt => self.dirt,
+            Material::Gravel => self.gravel,
+            Material::Sand => self.sand,
+            Material::Grass => self.grass,
+            Material::Snow => self.snow,
+            Material::Kerb => self.kerb_white,
+            Material::Wall => self.wall,
+            Material::Fence => self.fence,
+            Material::Tires => self.tires,
+            Material::Straw => self.straw,
+            Material::Wood => self.wood,
+            Material::Bushes => self.tree,
+        }
     }
 }
 
@@ -133,6 +266,13 @@ impl Appearance {
             boards: [rgb(32, 64, 184), rgb(232, 200, 30), rgb(204, 44, 44), rgb(240, 240, 240)],
             light: normalize3([0.35, 0.25, 0.9]),
             ambient: 0.55,
+            concrete: rgb(168, 166, 158),
+            dirt: rgb(136, 102, 68),
+            gravel: rgb(156, 146, 128),
+            snow: rgb(236, 240, 245),
+            tires: rgb(38, 38, 40),
+            straw: rgb(214, 188, 112),
+            wood: rgb(128, 90, 56),
         }
     }
 
@@ -175,6 +315,15 @@ impl Appearance {
             ],
             light,
             ambient: rng.range(0.45, 0.65),
+            // Drawn after every colour above, so that those stay as they were before these
+            // existed (the same seed gives the built-in tracks the same look).
+            concrete: jitter(base.concrete, &mut rng, 0.15),
+            dirt: jitter(base.dirt, &mut rng, 0.2),
+            gravel: jitter(base.gravel, &mut rng, 0.15),
+            snow: jitter(base.snow, &mut rng, 0.05),
+            tires: jitter(base.tires, &mut rng, 0.2),
+            straw: jitter(base.straw, &mut rng, 0.15),
+            wood: jitter(base.wood, &mut rng, 0.2),
         }
     }
 }
@@ -370,12 +519,81 @@ fn sample_points(track: &Track) -> Vec<f64> {
     out
 }
 
+/// How a side looks along one step: what lies between the road edge and the barrier.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct SideStep {
+    /// The border next to the road, if any: its style, width (m), height (m) and colour.
+    border: Option<(BorderStyle, f64, f64, Rgb)>,
+    /// The run-off beyond it.
+    ground: Rgb,
+    /// The barrier's face and its height (m).
+    barrier: Rgb,
+    barrier_height: f64,
+}
+
 /// What lies across the track along one step.
 struct StepLook {
-    kerb_left: bool,
-    kerb_right: bool,
-    sand_left: bool,
-    sand_right: bool,
+    road: Rgb,
+    /// Whether the road has white edge lines (paved roads only).
+    lines: bool,
+    left: SideStep,
+    right: SideStep,
+}
+
+/// Darkening of a side whose surface is the road's, so that the road's edge stays visible.
+const SAME_AS_ROAD_SHADE: f32 = 0.85;
+
+impl StepLook {
+    /// The look of a step in the segment whose file look is `seg`, at curvature `k`.
+    /// Where the file names nothing, the fixed rules stand: kerbs on the inside of curves
+    /// tighter than [`KERB_RADIUS`] (only on paved roads of tracks whose file gives no
+    /// borders at all),
+    /// sand on the outside of curves tighter than [`SAND_RADIUS`], grass elsewhere, walls
+    /// or fences as physics has them (`wall`).
+    fn new(track: &Track, look: &Appearance, seg: Option<&SegmentLook>, k: f64, wall: (bool, bool)) -> Self {
+        let named = |i: Option<u16>| i.and_then(|i| track.look.surfaces.get(i as usize)).and_then(|n| classify_surface(n));
+        let default = SegmentLook::default();
+        let seg = seg.unwrap_or(&default);
+        let road_material = named(seg.road).unwrap_or(Material::Asphalt);
+        let paved = matches!(road_material, Material::Asphalt | Material::Concrete);
+        let side = |s: &SideLook, legacy_kerb: bool, legacy_sand: bool, wall: bool| {
+            let border = match s.border {
+                Some(b) => {
+                    let color = match b.style {
+                        BorderStyle::Curb => look.kerb_white,
+                        BorderStyle::Wall => named(b.surface).map_or(look.wall, |m| look.material(m)),
+                        BorderStyle::Plan => named(b.surface).map_or(look.grass, |m| look.material(m)),
+                    };
+                    Some((b.style, b.width as f64, b.height as f64, color))
+                }
+                None if legacy_kerb && paved && !track.look.has_borders => {
+                    Some((BorderStyle::Curb, KERB_WIDTH, 0.0, look.kerb_white))
+                }
+                None => None,
+            };
+            let ground = match named(s.surface) {
+                Some(m) if m == road_material => look.material(m).map(|c| c * SAME_AS_ROAD_SHADE),
+                Some(m) => look.material(m),
+                None if s.surface.is_none() && legacy_sand => look.sand,
+                None => look.grass,
+            };
+            let barrier = match (named(s.barrier_surface), s.barrier_style) {
+                (Some(m), _) => look.material(m),
+                (None, Some(BarrierStyle::Wall)) => look.wall,
+                (None, Some(BarrierStyle::Fence)) => look.fence,
+                (None, None) if wall => look.wall,
+                (None, None) => look.fence,
+            };
+            let barrier_height = s.barrier_height.map_or(BARRIER_HEIGHT, |h| (h as f64).clamp(0.2, 10.0));
+            SideStep { border, ground, barrier, barrier_height }
+        };
+        StepLook {
+            road: look.material(road_material),
+            lines: paved,
+            left: side(&seg.left, k > 1.0 / KERB_RADIUS, k < -1.0 / SAND_RADIUS, wall.0),
+            right: side(&seg.right, k < -1.0 / KERB_RADIUS, k > 1.0 / SAND_RADIUS, wall.1),
+        }
+    }
 }
 
 /// Builds the mesh of `track` in `look`.
@@ -419,18 +637,15 @@ pub fn build(track: &Track, look: &Appearance) -> SceneMesh {
     for i in 0..nsteps {
         let (p0, p1) = (&poses[i], &poses[i + 1]);
         let mid = track.pose_at(0.5 * (samples[i] + samples[i + 1]));
-        let k = mid.curvature;
-        let step = StepLook {
-            kerb_left: k > 1.0 / KERB_RADIUS,
-            kerb_right: k < -1.0 / KERB_RADIUS,
-            sand_left: k < -1.0 / SAND_RADIUS,
-            sand_right: k > 1.0 / SAND_RADIUS,
-        };
+        let seg = track.look.segments.get(mid.segment);
+        let step = StepLook::new(track, look, seg, mid.curvature, (p0.left_wall, p0.right_wall));
         cross_section(&mut b, track, p0, p1, half, &step);
-        if step.kerb_left || step.kerb_right {
-            b.to_detail = true;
-            kerb_blocks(&mut b, track, samples[i], samples[i + 1], half, if step.kerb_left { 1.0 } else { -1.0 });
-            b.to_detail = false;
+        for (sign, side) in [(1.0, &step.left), (-1.0, &step.right)] {
+            if let Some((BorderStyle::Curb, width, _, _)) = side.border {
+                b.to_detail = true;
+                kerb_blocks(&mut b, track, samples[i], samples[i + 1], half, sign, width);
+                b.to_detail = false;
+            }
         }
 
         // Objects whose s falls in this step.
@@ -512,56 +727,60 @@ fn cross_section(b: &mut Builder, track: &Track, p0: &CenterPose, p1: &CenterPos
         // l: lateral at p0 (inner, outer), m: at p1.
         b.quad(surface(p0, l0, 0.0), surface(p0, l1, 0.0), surface(p1, m1, 0.0), surface(p1, m0, 0.0), color, up);
     };
-    let kerb_color = look.kerb_white;
     let inner = half - LINE_WIDTH;
     // Road, and its edge lines a little above it (detail).
-    band(b, -half, half, -half, half, look.asphalt);
-    b.to_detail = true;
-    let line = |b: &mut Builder, l0: f64, l1: f64| {
-        b.quad(surface(p0, l0, LINE_LIFT), surface(p0, l1, LINE_LIFT), surface(p1, l1, LINE_LIFT), surface(p1, l0, LINE_LIFT), look.line, up);
-    };
-    line(b, inner, half);
-    line(b, -half, -inner);
-    b.to_detail = false;
-    // Left side: kerb, then run-off out to the barrier.
-    let side = |b: &mut Builder, sign: f64, kerb: bool, sand: bool, bar0: f64, bar1: f64| {
+    band(b, -half, half, -half, half, step.road);
+    if step.lines {
+        b.to_detail = true;
+        let line = |b: &mut Builder, l0: f64, l1: f64| {
+            let at = |p: &CenterPose, l: f64| surface(p, l, LINE_LIFT);
+            b.quad(at(p0, l0), at(p0, l1), at(p1, l1), at(p1, l0), look.line, up);
+        };
+        line(b, inner, half);
+        line(b, -half, -inner);
+        b.to_detail = false;
+    }
+    // Each side: border (kerb, flat band or low wall), then run-off out to the barrier.
+    let side = |b: &mut Builder, sign: f64, s: &SideStep, bar0: f64, bar1: f64| {
         let (w0, w1) = ((bar0.abs() - half).max(0.0), (bar1.abs() - half).max(0.0));
-        let mut l0 = half;
-        let mut l1 = half;
-        if kerb {
-            let (k0, k1) = (half + KERB_WIDTH.min(w0), half + KERB_WIDTH.min(w1));
-            band(b, sign * l0, sign * k0, sign * l1, sign * k1, kerb_color);
-            l0 = k0;
-            l1 = k1;
-        }
-        let ground = if sand { look.sand } else { look.grass };
-        if half + w0 > l0 + 1e-3 || half + w1 > l1 + 1e-3 {
-            band(b, sign * l0, sign * (half + w0), sign * l1, sign * (half + w1), ground);
-        }
-        // The barrier's face towards the road.
-        let wall = if sign > 0.0 { p0.left_wall } else { p0.right_wall };
-        let color = if wall { look.wall } else { look.fence };
-        let (o0, o1) = (sign * (half + w0), sign * (half + w1));
         let toward_road = {
             let (nx, ny) = (-p0.heading.sin(), p0.heading.cos());
             [-sign * nx, -sign * ny, 0.0]
         };
-        b.quad(
-            surface(p0, o0, 0.0),
-            surface(p1, o1, 0.0),
-            surface(p1, o1, BARRIER_HEIGHT),
-            surface(p0, o0, BARRIER_HEIGHT),
-            color,
-            toward_road,
-        );
+        let mut l0 = half;
+        let mut l1 = half;
+        if let Some((style, width, height, color)) = s.border {
+            // The border lies within the physics run-off (see docs/rendering.md).
+            let (k0, k1) = (half + width.min(w0), half + width.min(w1));
+            if style == BorderStyle::Wall {
+                let h = if height > 0.0 { height } else { BARRIER_HEIGHT };
+                let (e0, e1) = (|z| surface(p0, sign * half, z), |z| surface(p1, sign * half, z));
+                b.quad(e0(0.0), e1(0.0), e1(h), e0(h), color, toward_road);
+                let top = |p: &CenterPose, l: f64| surface(p, sign * l, h);
+                b.quad(top(p0, l0), top(p0, k0), top(p1, k1), top(p1, l1), color, up);
+            } else {
+                band(b, sign * l0, sign * k0, sign * l1, sign * k1, color);
+            }
+            l0 = k0;
+            l1 = k1;
+        }
+        if half + w0 > l0 + 1e-3 || half + w1 > l1 + 1e-3 {
+            band(b, sign * l0, sign * (half + w0), sign * l1, sign * (half + w1), s.ground);
+        }
+        // The barrier's face towards the road.
+        let (o0, o1) = (sign * (half + w0), sign * (half + w1));
+        let h = s.barrier_height;
+        b.quad(surface(p0, o0, 0.0), surface(p1, o1, 0.0), surface(p1, o1, h), surface(p0, o0, h), s.barrier, toward_road);
     };
-    side(b, 1.0, step.kerb_left, step.sand_left, bl0, bl1);
-    side(b, -1.0, step.kerb_right, step.sand_right, br0, br1);
+    side(b, 1.0, &step.left, bl0, bl1);
+    side(b, -1.0, &step.right, br0, br1);
 }
 
 /// Red kerb blocks, every other [`KERB_BLOCK`] metres of `s` (a grid over the whole
-/// track), laid a little above the white kerb band of the steps between `s0` and `s1`.
-fn kerb_blocks(b: &mut Builder, track: &Track, s0: f64, s1: f64, half: f64, sign: f64) {
+/// track), laid a little above the white kerb band (`width` metres) of the steps between
+/// `s0` and `s1`.
+#[allow(clippy::too_many_arguments)]
+fn kerb_blocks(b: &mut Builder, track: &Track, s0: f64, s1: f64, half: f64, sign: f64, width: f64) {
     let color = b.look.kerb_red;
     let mut j = (s0 / KERB_BLOCK).floor() as i64;
     loop {
@@ -575,7 +794,7 @@ fn kerb_blocks(b: &mut Builder, track: &Track, s0: f64, s1: f64, half: f64, sign
                 let (pa, pe) = (track.pose_at(a), track.pose_at(e));
                 let (wa, we) = (barrier_offsets(track, &pa), barrier_offsets(track, &pe));
                 let room = |w: (f64, f64)| if sign > 0.0 { w.0 - half } else { -w.1 - half };
-                let (ka, ke) = (half + KERB_WIDTH.min(room(wa)), half + KERB_WIDTH.min(room(we)));
+                let (ka, ke) = (half + width.min(room(wa)), half + width.min(room(we)));
                 b.quad(
                     surface(&pa, sign * half, KERB_LIFT),
                     surface(&pa, sign * ka, KERB_LIFT),
@@ -667,6 +886,57 @@ mod tests {
             next_detail += c.detail_count;
         }
         assert_eq!(next, a.chunks[0].detail_first);
+    }
+
+    #[test]
+    fn surface_names_say_what_they_are() {
+        use Material::*;
+        let cases = [
+            ("dirt", Some(Dirt)),
+            ("dirt-b", Some(Dirt)),
+            ("dirt-grass", Some(Dirt)),
+            ("newdirt2", Some(Dirt)),
+            ("asphalt2-lines", Some(Asphalt)),
+            ("tar-grass3-r", Some(Asphalt)),
+            ("rroad", Some(Asphalt)),
+            ("as-pits", Some(Asphalt)),
+            ("gconcrete", Some(Concrete)),
+            ("g-conc-r", Some(Concrete)),
+            ("side-sand", Some(Sand)),
+            ("border-gravel-start-e2", Some(Gravel)),
+            ("grass-border-start-e2", Some(Grass)),
+            ("ggrass2", Some(Grass)),
+            ("gcurb-5cm-grass", Some(Kerb)),
+            ("curb-red-yellow-w1", Some(Kerb)),
+            ("tire-wall-e3", Some(Tires)),
+            ("straw-wall-d2", Some(Straw)),
+            ("barrier-wooden", Some(Wood)),
+            ("m-wall", Some(Wall)),
+            ("armco-wire", Some(Fence)),
+            ("barrier2", Some(Fence)),
+            ("ole-bushes-1", Some(Bushes)),
+            ("landscape1", None),
+        ];
+        for (name, want) in cases {
+            assert_eq!(classify_surface(name), want, "{name}");
+        }
+    }
+
+    #[test]
+    fn the_fixed_look_of_the_built_in_tracks_is_unchanged_by_surfaces() {
+        // The built-in tracks name no surfaces: every step keeps the fixed rules.
+        let track = Track::load("dirl-technical").unwrap();
+        assert!(track.look.surfaces.is_empty() && !track.look.has_borders);
+        let look = Appearance::torcs();
+        let mesh = build(&track, &look);
+        let shade = |c: Rgb| {
+            let (vertices, indices, detail, detail_indices) = (vec![], vec![], vec![], vec![]);
+            let b = Builder { look: &look, origin: [0.0; 3], vertices, indices, detail, detail_indices, to_detail: false };
+            b.shade(c, [0.0, 0.0, 1.0])
+        };
+        let has = |c: Rgb| mesh.vertices.iter().any(|v| v.color == shade(c));
+        assert!(has(look.asphalt) && has(look.grass) && has(look.sand) && has(look.kerb_white) && has(look.line));
+        assert!(!has(look.dirt) && !has(look.concrete));
     }
 
     #[test]

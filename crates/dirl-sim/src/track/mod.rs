@@ -69,6 +69,158 @@ struct EdgePoint {
     right: [f64; 2],
 }
 
+/// A border's `style`: flat (`plan`), a kerb (`curb`) or a low wall (`wall`, and any other
+/// name, as in TORCS).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BorderStyle {
+    Plan,
+    Curb,
+    Wall,
+}
+
+/// A barrier's `style`: `fence`, or a wall (any other name, as in TORCS).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BarrierStyle {
+    Wall,
+    Fence,
+}
+
+/// The border between the road edge and the side (run-off) of one segment.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Border {
+    pub style: BorderStyle,
+    /// Index into [`TrackLook::surfaces`]; `None` where the file names none.
+    pub surface: Option<u16>,
+    /// Width (m, > 0) and height (m).
+    pub width: f32,
+    pub height: f32,
+}
+
+/// How one side of a segment looks. Surfaces are indices into [`TrackLook::surfaces`];
+/// `None` means the file names nothing, and the renderer keeps its own look there.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SideLook {
+    /// The side's (run-off's) surface.
+    pub surface: Option<u16>,
+    /// `None` where the border's width is 0 (TORCS then builds none).
+    pub border: Option<Border>,
+    pub barrier_surface: Option<u16>,
+    pub barrier_style: Option<BarrierStyle>,
+    /// Barrier height (m).
+    pub barrier_height: Option<f32>,
+}
+
+/// How one segment looks: its road surface and its two sides.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SegmentLook {
+    pub road: Option<u16>,
+    pub left: SideLook,
+    pub right: SideLook,
+}
+
+/// The surfaces, borders and barriers a track file names, per segment, resolved as TORCS's
+/// loader (`track4.cpp`) does: the main track's values are the defaults of the first
+/// segment, and a segment that omits a value keeps the previous segment's, except the
+/// border height, which is 0 where a segment does not give it. Only the renderer reads
+/// this: physics keeps its own sides and walls ([`CenterPose`]), which ignore borders.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TrackLook {
+    /// The distinct surface names, in order of first use.
+    pub surfaces: Vec<String>,
+    /// One per segment, as [`geometry::Geometry::segments`].
+    pub segments: Vec<SegmentLook>,
+    /// Whether the file gives any border (width > 0) anywhere: then kerbs go only where
+    /// borders say `curb`.
+    pub has_borders: bool,
+}
+
+impl TrackLook {
+    fn from_spec(spec: &xml::TrackSpec) -> Self {
+        let mut look = TrackLook::default();
+        /// The running values of one side.
+        #[derive(Clone, Default)]
+        struct Running {
+            surface: Option<String>,
+            border_surface: Option<String>,
+            border_width: f64,
+            border_style: Option<String>,
+            barrier_surface: Option<String>,
+            barrier_style: Option<String>,
+            barrier_height: Option<f64>,
+        }
+        impl Running {
+            /// Takes what `side` gives; keeps the rest. Returns the border height, which
+            /// does not carry over.
+            fn update(&mut self, side: &xml::SideLookSpec) -> f64 {
+                let keep = |new: &Option<String>, old: &mut Option<String>| {
+                    if new.is_some() {
+                        old.clone_from(new);
+                    }
+                };
+                keep(&side.surface, &mut self.surface);
+                keep(&side.border_surface, &mut self.border_surface);
+                keep(&side.border_style, &mut self.border_style);
+                keep(&side.barrier_surface, &mut self.barrier_surface);
+                keep(&side.barrier_style, &mut self.barrier_style);
+                self.border_width = side.border_width.unwrap_or(self.border_width);
+                self.barrier_height = side.barrier_height.or(self.barrier_height);
+                side.border_height.unwrap_or(0.0)
+            }
+        }
+        let mut road = None;
+        let (mut left, mut right) = (Running::default(), Running::default());
+        let side = |run: &Running, height: f64, surfaces: &mut Vec<String>| SideLook {
+            surface: intern(&run.surface, surfaces),
+            border: (run.border_width > 0.0).then(|| Border {
+                style: match run.border_style.as_deref() {
+                    None | Some("plan") => BorderStyle::Plan,
+                    Some("curb") => BorderStyle::Curb,
+                    Some(_) => BorderStyle::Wall,
+                },
+                surface: intern(&run.border_surface, surfaces),
+                width: run.border_width as f32,
+                height: height as f32,
+            }),
+            barrier_surface: intern(&run.barrier_surface, surfaces),
+            barrier_style: run
+                .barrier_style
+                .as_deref()
+                .map(|s| if s == "fence" { BarrierStyle::Fence } else { BarrierStyle::Wall }),
+            barrier_height: run.barrier_height.map(|h| h as f32),
+        };
+        // The main track first (its values are the defaults), then each segment.
+        for (k, seg) in std::iter::once(&spec.look).chain(spec.segments.iter().map(|s| &s.look)).enumerate() {
+            if seg.surface.is_some() {
+                road.clone_from(&seg.surface);
+            }
+            let (lh, rh) = (left.update(&seg.left), right.update(&seg.right));
+            if k == 0 {
+                continue;
+            }
+            let left_look = side(&left, lh, &mut look.surfaces);
+            let right_look = side(&right, rh, &mut look.surfaces);
+            let road = intern(&road, &mut look.surfaces);
+            look.has_borders |= left_look.border.is_some() || right_look.border.is_some();
+            look.segments.push(SegmentLook { road, left: left_look, right: right_look });
+        }
+        look
+    }
+}
+
+/// The index of `name` in `surfaces`, added if new; `None` for no name (or past
+/// `u16::MAX` names).
+fn intern(name: &Option<String>, surfaces: &mut Vec<String>) -> Option<u16> {
+    let name = name.as_deref()?;
+    if let Some(i) = surfaces.iter().position(|s| s == name) {
+        return Some(i as u16);
+    }
+    if surfaces.len() >= u16::MAX as usize {
+        return None;
+    }
+    surfaces.push(name.to_string());
+    Some((surfaces.len() - 1) as u16)
+}
+
 /// A loaded track.
 #[derive(Clone, Debug)]
 pub struct Track {
@@ -83,6 +235,8 @@ pub struct Track {
     /// exceed the length: it wraps).
     segment_is_curve: Vec<bool>,
     next_curve_start: Vec<f64>,
+    /// The surfaces its file names, per segment (for the renderer).
+    pub look: TrackLook,
 }
 
 impl Track {
@@ -90,7 +244,10 @@ impl Track {
     pub fn from_xml(text: &str, source: &str) -> Result<Self> {
         let spec = xml::parse_track_xml(text, source)?;
         let geometry = geometry::build(&spec, source)?;
-        Ok(Self::from_geometry(spec.name, source.to_string(), geometry, DEFAULT_CURVE_RADIUS_THRESHOLD))
+        let look = TrackLook::from_spec(&spec);
+        let mut track = Self::from_geometry(spec.name, source.to_string(), geometry, DEFAULT_CURVE_RADIUS_THRESHOLD);
+        track.look = look;
+        Ok(track)
     }
 
     /// Loads a built-in track by name, an installed TORCS track by name, or a file by path.
@@ -152,6 +309,7 @@ impl Track {
             edges: Vec::new(),
             segment_is_curve: Vec::new(),
             next_curve_start: Vec::new(),
+            look: TrackLook::default(),
         };
         track.stations = (0..n).map(|i| track.pose_at(i as f64 * station_ds)).collect();
         track.set_curve_threshold(curve_threshold);
@@ -429,4 +587,88 @@ pub fn list_tracks() -> Vec<String> {
         }
     }
     names
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A track of three 100 m straights: `main` inside the main track, `segs[i]` inside
+    /// segment i.
+    fn track(main: &str, segs: [&str; 3]) -> Track {
+        let segs: String = segs
+            .iter()
+            .enumerate()
+            .map(|(i, extra)| {
+                format!(r#"<section name="s{i}"><attstr name="type" val="str"/><attnum name="lg" val="100"/>{extra}</section>"#)
+            })
+            .collect();
+        let xml = format!(
+            r#"<params name="t"><section name="Main Track"><attnum name="width" val="10"/>{main}
+            <section name="Track Segments">{segs}</section></section></params>"#
+        );
+        Track::from_xml(&xml, "t.xml").unwrap()
+    }
+
+    fn name(t: &Track, i: Option<u16>) -> Option<&str> {
+        i.map(|i| t.look.surfaces[i as usize].as_str())
+    }
+
+    #[test]
+    fn surfaces_carry_over_from_the_main_track_and_the_previous_segment() {
+        let t = track(
+            r#"<attstr name="surface" val="dirt"/>
+               <section name="Left Side"><attstr name="surface" val="grass"/></section>
+               <section name="Left Border"><attstr name="style" val="curb"/><attnum name="width" val="1.5"/>
+                 <attnum name="height" val="0.1"/></section>
+               <section name="Right Barrier"><attstr name="style" val="fence"/><attstr name="surface" val="armco"/></section>"#,
+            [
+                "",
+                r#"<attstr name="surface" val="asphalt"/><section name="Left Side"><attstr name="surface" val="sand"/></section>
+                   <section name="Left Border"><attstr name="style" val="plan"/><attnum name="height" val="0.2"/></section>
+                   <section name="Right Barrier"><attstr name="style" val="wall"/></section>"#,
+                r#"<section name="Left Border"><attnum name="width" val="0"/></section>"#,
+            ],
+        );
+        let s = &t.look.segments;
+        assert_eq!(s.len(), 3);
+        assert_eq!([name(&t, s[0].road), name(&t, s[1].road), name(&t, s[2].road)], [Some("dirt"), Some("asphalt"), Some("asphalt")]);
+        let left: Vec<_> = s.iter().map(|g| name(&t, g.left.surface)).collect();
+        assert_eq!(left, [Some("grass"), Some("sand"), Some("sand")]);
+        assert_eq!(s[0].right.surface, None, "no side surface named anywhere");
+        // Border style and width carry over; the height does not (TORCS: 0 unless given),
+        // and a width of 0 means no border.
+        let b0 = s[0].left.border.unwrap();
+        let b1 = s[1].left.border.unwrap();
+        assert_eq!((b0.style, b0.width, b0.height), (BorderStyle::Curb, 1.5, 0.0));
+        assert_eq!((b1.style, b1.width, b1.height), (BorderStyle::Plan, 1.5, 0.2));
+        assert_eq!(s[2].left.border, None);
+        assert!(t.look.has_borders && s[0].right.border.is_none());
+        assert_eq!(
+            [s[0].right.barrier_style, s[1].right.barrier_style, s[2].right.barrier_style],
+            [Some(BarrierStyle::Fence), Some(BarrierStyle::Wall), Some(BarrierStyle::Wall)]
+        );
+        assert_eq!(name(&t, s[2].right.barrier_surface), Some("armco"));
+    }
+
+    #[test]
+    fn version_3_attributes_name_surfaces_too() {
+        let t = track(
+            r#"<attstr name="rside surface" val="dirt-b"/><attstr name="lside surface" val="asphalt-pits"/>"#,
+            ["", r#"<attstr name="lside surface" val="sand"/><attnum name="lborder width" val="abc"/>"#, ""],
+        );
+        let s = &t.look.segments;
+        assert_eq!(name(&t, s[0].right.surface), Some("dirt-b"));
+        assert_eq!([name(&t, s[0].left.surface), name(&t, s[2].left.surface)], [Some("asphalt-pits"), Some("sand")]);
+        assert!(!t.look.has_borders, "a border width that is not a number is ignored, not an error");
+    }
+
+    #[test]
+    fn built_in_tracks_name_no_surfaces() {
+        for name in BUILTIN_TRACKS {
+            let t = Track::load(name).unwrap();
+            assert!(t.look.surfaces.is_empty() && !t.look.has_borders, "{name}");
+            assert_eq!(t.look.segments.len(), t.geometry.segments.len());
+        }
+    }
 }

@@ -81,6 +81,40 @@ pub struct SegmentSpec {
     /// `style` of the segment's `Left Barrier` / `Right Barrier` section, if any.
     pub left_barrier: Option<String>,
     pub right_barrier: Option<String>,
+    /// Surfaces, borders and barriers as the segment names them (for the renderer).
+    pub look: LookSpec,
+}
+
+/// What one side of a segment (or of the main track) says about how it looks, as written in
+/// the file; `None` = not given. Read from the `Left Side` / `Left Border` / `Left Barrier`
+/// sections (version 4 files) or from the `lside surface`, `lborder width`, ... attributes
+/// (version 3 files). Values that are not numbers or out of range count as not given: they
+/// change only the look, so they never make a file fail to load.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SideLookSpec {
+    /// The side's (run-off's) `surface`.
+    pub surface: Option<String>,
+    pub border_surface: Option<String>,
+    /// Border `width` (m, 0..100).
+    pub border_width: Option<f64>,
+    /// Border `height` (m, 0..100).
+    pub border_height: Option<f64>,
+    /// Border `style`: `plan`, `curb` or `wall`.
+    pub border_style: Option<String>,
+    pub barrier_surface: Option<String>,
+    /// Barrier `style`: `wall` or `fence`.
+    pub barrier_style: Option<String>,
+    /// Barrier `height` (m, 0..100).
+    pub barrier_height: Option<f64>,
+}
+
+/// The surfaces a segment (or the main track) names: the road's and each side's.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LookSpec {
+    /// The road's `surface`.
+    pub surface: Option<String>,
+    pub left: SideLookSpec,
+    pub right: SideLookSpec,
 }
 
 /// What a track file says about its main track.
@@ -95,6 +129,8 @@ pub struct TrackSpec {
     pub right_side: SideSpec,
     pub left_barrier: Option<String>,
     pub right_barrier: Option<String>,
+    /// The main track's surfaces: the defaults of the first segment.
+    pub look: LookSpec,
     pub segments: Vec<SegmentSpec>,
 }
 
@@ -166,6 +202,48 @@ impl Ctx<'_> {
             }
         }
         Ok(spec)
+    }
+
+    /// A number that only changes the look: `None` when absent, not a number, or outside
+    /// `0..=max`.
+    fn look_num(&self, node: roxmltree::Node, name: &str, max: f64) -> Option<f64> {
+        self.num(node, name).ok().flatten().filter(|v| (0.0..=max).contains(v))
+    }
+
+    /// The look of one side (`Left` / `Right`, `l` / `r` in version 3 names) of `node`.
+    fn side_look(&self, node: roxmltree::Node, side: &str, prefix: &str) -> SideLookSpec {
+        // attribute `what` of part `part` (Side, Border, Barrier): the section's, else the
+        // version 3 attribute of the node itself.
+        let text = |part: &str, what: &str| {
+            section(node, &format!("{side} {part}"))
+                .and_then(|s| self.str_(s, what))
+                .or_else(|| self.str_(node, &format!("{prefix}{} {what}", part.to_ascii_lowercase())))
+                .map(str::to_string)
+        };
+        let number = |part: &str, what: &str| {
+            section(node, &format!("{side} {part}"))
+                .and_then(|s| self.look_num(s, what, 100.0))
+                .or_else(|| self.look_num(node, &format!("{prefix}{} {what}", part.to_ascii_lowercase()), 100.0))
+        };
+        SideLookSpec {
+            surface: text("Side", "surface"),
+            border_surface: text("Border", "surface"),
+            border_width: number("Border", "width"),
+            border_height: number("Border", "height"),
+            border_style: text("Border", "style"),
+            barrier_surface: text("Barrier", "surface"),
+            barrier_style: text("Barrier", "style"),
+            barrier_height: number("Barrier", "height"),
+        }
+    }
+
+    /// The surfaces that `node` (a segment or the main track) names.
+    fn look(&self, node: roxmltree::Node) -> LookSpec {
+        LookSpec {
+            surface: self.str_(node, "surface").map(str::to_string),
+            left: self.side_look(node, "Left", "l"),
+            right: self.side_look(node, "Right", "r"),
+        }
     }
 
     fn barrier(&self, node: roxmltree::Node, name: &str) -> Option<String> {
@@ -350,6 +428,7 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
     let right_side = ctx.side(main, "Right Side")?;
     let left_barrier = ctx.barrier(main, "Left Barrier");
     let right_barrier = ctx.barrier(main, "Right Barrier");
+    let look = ctx.look(main);
     let list = section(main, "Track Segments")
         .or_else(|| section(main, "segments"))
         .ok_or_else(|| ctx.err("no segment list (section \"Track Segments\" or \"segments\")"))?;
@@ -427,6 +506,7 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
             right_side: ctx.side(seg, "Right Side")?,
             left_barrier: ctx.barrier(seg, "Left Barrier"),
             right_barrier: ctx.barrier(seg, "Right Barrier"),
+            look: ctx.look(seg),
         };
         let heights = [
             ("z start", spec.z_start),
@@ -471,6 +551,7 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
         right_side,
         left_barrier,
         right_barrier,
+        look,
         segments,
     })
 }
