@@ -92,6 +92,87 @@ def test_view_tool_shows_a_track_file_with_randomisation_off_or_on(tmp_path, sha
     assert out.is_file() and (tmp_path / "dirt_grid.png").is_file()
 
 
+
+def _drive(env, steps, seed):
+    obs, _ = env.reset(seed=seed)
+    out = [obs["image"]]
+    for _ in range(steps):
+        obs, *_ = env.step(env.expert_actions())
+        out.append(obs["image"])
+    return np.stack(out)
+
+
+def test_visual_randomization_off_is_the_default_to_the_byte():
+    """None and False are the images of an env made without the option, driven or not."""
+    runs = [_drive(dirl.VecEnv("dirl-technical", num_envs=4, seed=2, random_start=True, **kw), 10, 2)
+            for kw in ({}, {"visual_randomization": None}, {"visual_randomization": False})]
+    np.testing.assert_array_equal(runs[0], runs[1])
+    np.testing.assert_array_equal(runs[0], runs[2])
+    on = _drive(dirl.VecEnv("dirl-technical", num_envs=4, seed=2, random_start=True, visual_randomization=True), 10, 2)
+    assert np.abs(on.astype(int) - runs[0]).mean() > 3
+
+
+def test_visual_randomization_is_deterministic_and_differs_between_cars():
+    """Same seed, same images; cars at the same spot (all on the start line) look different."""
+    def make(seed=4, vr=1.0):
+        return dirl.VecEnv("dirl-speedway", num_envs=6, seed=seed, visual_randomization=vr)
+
+    a, b = _drive(make(), 8, 4), _drive(make(), 8, 4)
+    np.testing.assert_array_equal(a, b)
+    plain = make(vr=None).reset(seed=4)[0]["image"]
+    assert all((plain[i] == plain[0]).all() for i in range(6)), "the cars do not start at one spot"
+    means = a[0].reshape(6, 3, -1).mean(2)
+    gaps = [np.abs(means[i] - means[j]).sum() for i in range(6) for j in range(i)]
+    assert min(gaps) > 1.0, f"two cars of the batch look alike: {means}"
+    # A half strength stays nearer the fixed look than the full one.
+    half = make(vr=0.5).reset(seed=4)[0]["image"].astype(int)
+    assert np.abs(half - plain).mean() < np.abs(a[0].astype(int) - plain).mean()
+    assert np.abs(make(seed=5).reset(seed=5)[0]["image"].astype(int) - a[0]).mean() > 2
+
+
+def test_a_cars_look_changes_with_its_episode_and_repeats_with_the_seed():
+    env = dirl.VecEnv("dirl-speedway", num_envs=2, seed=3, max_steps=2, visual_randomization=True)
+    first = env.reset(seed=3)[0]["image"]
+    second = env.reset()[0]["image"]
+    assert np.abs(first.astype(int) - second).mean() > 2, "a reset kept the look"
+    np.testing.assert_array_equal(env.reset(seed=3)[0]["image"], first)
+    # The auto-reset after max_steps starts episode 1: the look of a plain reset's episode 1.
+    for _ in range(2):
+        *_, trunc, _ = env.step(np.zeros((2, 3), np.float32))
+    assert trunc.all()
+    obs, *_ = env.step(np.zeros((2, 3), np.float32))
+    np.testing.assert_array_equal(obs["image"], second)
+    # place() starts a new episode for that car only.
+    env.reset(seed=3)
+    env.place(1, 0.0)
+    img = env.observe()[0]["image"]
+    np.testing.assert_array_equal(img[0], first[0])
+    assert np.abs(img[1].astype(int) - first[1]).mean() > 2
+
+
+def test_visual_randomization_bad_values():
+    for bad in (0, 0.0, -0.5, 1.5, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match=r"visual_randomization.*\(0, 1\]"):
+            dirl.VecEnv("dirl-speedway", visual_randomization=bad)
+    with pytest.raises(TypeError, match="visual_randomization"):
+        dirl.VecEnv("dirl-speedway", visual_randomization="yes")
+    with pytest.raises(ValueError, match="image=True"):
+        dirl.VecEnv("dirl-speedway", image=False, visual_randomization=True)
+    assert dirl.VecEnv("dirl-speedway", visual_randomization=1).reset()[0]["image"].shape == (1, 3, 64, 64)
+
+
+def test_view_tool_with_visual_randomization(tmp_path):
+    from dirl import view
+
+    fixed, _, _ = view.record("dirl-technical", steps=20, every=10, size=64)
+    rand, _, _ = view.record("dirl-technical", steps=20, every=10, size=64, visual_randomization=1.0)
+    assert np.abs(fixed[0].astype(int) - rand[0]).mean() > 2
+    out = tmp_path / "vr.gif"
+    view.main(["--track", "dirl-technical", "--visual-randomization", "--out", str(out), "--steps", "20", "--every", "10"])
+    view.main(["--track", "dirl-technical", "--visual-randomization", "0.3", "--seed", "2",
+               "--out", str(tmp_path / "vr2.gif"), "--steps", "20", "--every", "10"])
+    assert out.is_file() and (tmp_path / "vr2_grid.png").is_file()
+
 # One process's images: 8 cars for 15 steps of their expert on dirl-technical, hashed, with the
 # number of the rasteriser's threads (Mesa names them llvmpipe-N) and the render adapter.
 _RUN_AND_HASH = r"""

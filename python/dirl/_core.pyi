@@ -50,6 +50,10 @@ class VecEnv:
 
     Actions: float (N, 3) = (steer, throttle, brake), clipped to [-1, 1] x [0, 1] x [0, 1];
     NaN or inf raise ValueError. Auto-reset: gymnasium's NEXT_STEP mode.
+
+    `visual_randomization`: None or False, the images of the fixed (or `appearance_seed`) look;
+    True or a strength in (0, 1], each car's colours, brightness, sky, light and camera height
+    and pitch are drawn from (seed, car, episode) and held for the episode (docs/rendering.md).
     """
 
     def __init__(
@@ -77,6 +81,7 @@ class VecEnv:
         action_repeat: int = 1,
         tracks: list[str | PathLike[str] | Track] | None = None,
         track_of: list[int] | None = None,
+        visual_randomization: bool | float | None = None,
     ) -> None: ...
     @property
     def num_envs(self) -> int: ...

@@ -2,10 +2,14 @@
 
     python -m dirl.view --track g-track-1 --out lap.gif [--grid frames.png] [--overhead map.png]
     python -m dirl.view --track /path/to/track.xml --appearance-seed 7
+    python -m dirl.view --track dirl-technical --visual-randomization [STRENGTH]
 
 `--track` takes any track: a built-in or installed TORCS name (`dirl.list_tracks()`) or a
 track file. The colours are the fixed look (the surfaces the track file names) unless
 `--appearance-seed N` draws them from seed N (the `appearance_seed` domain randomisation).
+`--visual-randomization` turns on the per-car, per-episode randomisation of colours,
+brightness, sky, light and camera height and pitch (`visual_randomization`; strength 1, or
+the number given, in (0, 1]); `--seed` picks the look.
 
 Writes an animated GIF of what the car's camera sees (and an MP4 next to it when `ffmpeg` is
 installed), a PNG grid of frames, and an overhead view of the track with the driven path.
@@ -22,9 +26,10 @@ import numpy as np
 import dirl
 
 
-def record(track: str, steps: int, every: int, size: int, seed: int = 0, appearance_seed: int | None = None):
+def record(track: str, steps: int, every: int, size: int, seed: int = 0, appearance_seed: int | None = None,
+           visual_randomization: float | None = None):
     env = dirl.VecEnv(track, num_envs=1, seed=seed, image_size=(size, size), max_steps=steps + 1,
-                      appearance_seed=appearance_seed)
+                      appearance_seed=appearance_seed, visual_randomization=visual_randomization)
     obs, _ = env.reset(seed=seed)
     frames, path = [], []
     for i in range(steps):
@@ -81,6 +86,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--track", default=dirl.DEFAULT_TRACK, help="track name or TORCS track file")
     p.add_argument("--appearance-seed", type=int, default=None, metavar="N",
                    help="randomise the colours and light from seed N (default: the fixed look)")
+    p.add_argument("--visual-randomization", type=float, nargs="?", const=1.0, default=None, metavar="STRENGTH",
+                   help="per-car visual randomisation (colours, sky, light, camera jitter) at STRENGTH in (0, 1] "
+                        "(default when given: 1; off without it)")
+    p.add_argument("--seed", type=int, default=0, help="the env's seed (the randomised look is drawn from it)")
     p.add_argument("--out", default="lap.gif", help="animated GIF of the camera's frames")
     p.add_argument("--grid", default="", help="PNG grid of frames (default: <out>_grid.png)")
     p.add_argument("--overhead", default="", help="PNG overhead map with the path (default: <out>_map.png)")
@@ -91,7 +100,8 @@ def main(argv: list[str] | None = None) -> None:
     a = p.parse_args(argv)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    frames, path, track = record(a.track, a.steps, a.every, a.size, appearance_seed=a.appearance_seed)
+    frames, path, track = record(a.track, a.steps, a.every, a.size, seed=a.seed, appearance_seed=a.appearance_seed,
+                                 visual_randomization=a.visual_randomization)
     fps = max(1, round(50 / a.every))
     save_gif(frames, out, a.scale, fps)
     mp4 = out.with_suffix(".mp4")

@@ -9,7 +9,7 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
-use dirl_render::batch::render_batch;
+use dirl_render::batch::{ViewLook, check_strength, render_batch};
 use dirl_render::{BatchRenderer, Camera, RenderConfig};
 use dirl_sim::env::{EnvConfig, EnvInfo, StartMode, DEFAULT_STALL_SPEED_KMH, DEFAULT_STALL_TIME};
 use dirl_sim::reward::{RewardKind, RewardParams};
@@ -158,15 +158,89 @@ struct RenderState {
     renderer: BatchRenderer,
     cameras: Vec<Camera>,
     speed_bar: bool,
+    visual: Option<Visual>,
+}
+
+/// Per-car visual randomisation: each car's look is drawn from (the batch's seed, the car,
+/// its episode count) and held for the episode.
+struct Visual {
+    strength: f32,
+    /// Episodes each car has started since the batch was last seeded.
+    episodes: Vec<u64>,
+    /// Cars whose episode ended on the last step (auto-reset on the next).
+    ended: Vec<bool>,
+    looks: Vec<ViewLook>,
+}
+
+impl Visual {
+    fn new(strength: f32, n: usize, seed: u64) -> Self {
+        let mut v = Visual { strength, episodes: vec![0; n], ended: vec![false; n], looks: Vec::with_capacity(n) };
+        v.redraw(seed);
+        v
+    }
+
+    fn redraw(&mut self, seed: u64) {
+        let s = self.strength;
+        self.looks.clear();
+        self.looks.extend(self.episodes.iter().enumerate().map(|(i, &e)| ViewLook::draw(seed, i as u64, e, s)));
+    }
+
+    /// A reset of every car: a new seed starts the count again, no seed counts one more episode.
+    fn reset(&mut self, seed: u64, reseeded: bool) {
+        for e in &mut self.episodes {
+            *e = if reseeded { 0 } else { *e + 1 };
+        }
+        self.ended.fill(false);
+        self.redraw(seed);
+    }
+
+    /// After a step: the cars it auto-reset (those whose episode ended on the step before)
+    /// start a new episode with a new look; then it notes which cars this step ended.
+    fn after_step(&mut self, seed: u64, terminated: &[bool], truncated: &[bool]) {
+        for (i, (ended, (t, u))) in self.ended.iter_mut().zip(terminated.iter().zip(truncated)).enumerate() {
+            if *ended {
+                self.episodes[i] += 1;
+                self.looks[i] = ViewLook::draw(seed, i as u64, self.episodes[i], self.strength);
+            }
+            *ended = *t || *u;
+        }
+    }
+
+    /// Car `i` starts a new episode outside a step (`place`).
+    fn new_episode(&mut self, i: usize, seed: u64) {
+        self.ended[i] = false;
+        self.episodes[i] += 1;
+        self.looks[i] = ViewLook::draw(seed, i as u64, self.episodes[i], self.strength);
+    }
 }
 
 impl RenderState {
     /// Renders every car's view (GIL released by the caller).
     fn images(&mut self, inner: &VecEnv) -> Result<Vec<u8>, dirl_render::RenderError> {
         let mut out = Vec::new();
-        render_batch(inner, &mut self.renderer, &mut self.cameras, self.speed_bar, &mut out)?;
+        let looks = self.visual.as_ref().map(|v| v.looks.as_slice());
+        render_batch(inner, &mut self.renderer, &mut self.cameras, looks, self.speed_bar, &mut out)?;
         Ok(out)
     }
+}
+
+/// `visual_randomization`: None or False (off), True (strength 1) or a number in (0, 1].
+fn visual_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Option<f32>> {
+    let Some(obj) = obj else { return Ok(None) };
+    if obj.is_none() {
+        return Ok(None);
+    }
+    if let Ok(b) = obj.cast::<pyo3::types::PyBool>() {
+        return Ok(b.is_true().then_some(1.0));
+    }
+    let v: f64 = obj.extract().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "visual_randomization must be None, a bool or a number in (0, 1], not {}",
+            obj.get_type().name().map(|n| n.to_string()).unwrap_or_default()
+        ))
+    })?;
+    check_strength(v).map_err(|e| PyValueError::new_err(format!("visual_randomization: {e}")))?;
+    Ok(Some(v as f32))
 }
 
 /// `RenderConfig::before_gl`: `dirl._llvm_scope.before_gl()` loads the installed libraries that
@@ -279,7 +353,7 @@ impl PyVecEnv {
         substeps = 4, random_start = false, perturb = 0.0, start_speed = 0.0, range_finder_angles = None,
         image = true, image_size = (64, 64), hfov = 65.0, render_backend = None, appearance_seed = None,
         speed_bar = true, expert_speed = 1.0, stall_time = DEFAULT_STALL_TIME, stall_speed = DEFAULT_STALL_SPEED_KMH,
-        action_repeat = 1, tracks = None, track_of = None))]
+        action_repeat = 1, tracks = None, track_of = None, visual_randomization = None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -306,6 +380,7 @@ impl PyVecEnv {
         action_repeat: i64,
         tracks: Option<Vec<Bound<'_, PyAny>>>,
         track_of: Option<Vec<i64>>,
+        visual_randomization: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         if !(expert_speed.is_finite() && (0.2..=1.5).contains(&expert_speed)) {
             return Err(PyValueError::new_err(format!("expert_speed must be in [0.2, 1.5], got {expert_speed}")));
@@ -388,6 +463,10 @@ impl PyVecEnv {
             return Err(PyValueError::new_err("hfov must be finite"));
         }
         let appearance_seed = seed_arg(appearance_seed)?;
+        let visual = visual_arg(visual_randomization)?;
+        if visual.is_some() && !image {
+            return Err(PyValueError::new_err("visual_randomization needs image=True"));
+        }
         let render_tracks = tracks.clone();
         let (inner, render) = py.detach(move || -> PyResult<_> {
             // The same settings on every track: the first track's configuration, rebuilt for
@@ -406,7 +485,8 @@ impl PyVecEnv {
                 };
                 let refs: Vec<&Track> = render_tracks.iter().map(|t| &**t).collect();
                 let renderer = BatchRenderer::with_tracks(&refs, n, rc).map_err(render_err)?;
-                Some(RenderState { renderer, cameras: Vec::with_capacity(n), speed_bar })
+                let visual = visual.map(|s| Visual::new(s, n, seed));
+                Some(RenderState { renderer, cameras: Vec::with_capacity(n), speed_bar, visual })
             } else {
                 None
             };
@@ -480,6 +560,9 @@ impl PyVecEnv {
                 Some(t) => inner.reset_on(seed, t, out.views()).map_err(to_py)?,
                 None => inner.reset(seed, out.views()),
             }
+            if let Some(v) = render.as_mut().and_then(|r| r.visual.as_mut()) {
+                v.reset(inner.seed(), seed.is_some());
+            }
             render.as_mut().map(|r| r.images(inner)).transpose().map_err(render_err)
         })?;
         let info = info_dict(py, &out.infos, self.inner.track_of())?;
@@ -497,6 +580,9 @@ impl PyVecEnv {
         let (inner, render) = (&mut self.inner, &mut self.render);
         let images = py.detach(|| -> PyResult<Option<Vec<u8>>> {
             inner.step_with_gears(&actions, gears.as_deref(), out.views()).map_err(to_py)?;
+            if let Some(v) = render.as_mut().and_then(|r| r.visual.as_mut()) {
+                v.after_step(inner.seed(), &out.terminated, &out.truncated);
+            }
             render.as_mut().map(|r| r.images(inner)).transpose().map_err(render_err)
         })?;
         let info = info_dict(py, &out.infos, self.inner.track_of())?;
@@ -538,6 +624,10 @@ impl PyVecEnv {
             return Err(PyValueError::new_err(format!("speed must be in [0, 300] km/h, got {speed}")));
         }
         self.inner.env_mut(index as usize).place(s, lateral, yaw_error, speed / 3.6);
+        let seed = self.inner.seed();
+        if let Some(v) = self.render.as_mut().and_then(|r| r.visual.as_mut()) {
+            v.new_episode(index as usize, seed);
+        }
         Ok(())
     }
 

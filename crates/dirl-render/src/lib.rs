@@ -25,6 +25,7 @@ mod renderer;
 pub mod scene;
 pub mod view;
 
+pub use batch::ViewLook;
 pub use renderer::{BatchRenderer, MAX_VIEWS};
 pub use view::Camera;
 

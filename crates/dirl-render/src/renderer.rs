@@ -9,6 +9,7 @@ use bytemuck::{Pod, Zeroable};
 use dirl_sim::Track;
 use wgpu::util::DeviceExt;
 
+use crate::batch::ViewLook;
 use crate::scene::{self, Appearance, Chunk, SceneMesh, Vertex};
 use crate::view::{self, FOG_END, FOG_MAX, FOG_START};
 use crate::{BACKEND_ENV, Camera, RenderConfig, RenderError, SOFTWARE_RENDER_PACKAGES};
@@ -37,10 +38,49 @@ struct ViewUniform {
     sky_horizon: [f32; 4],
     ground: [f32; 4],
     fog: [f32; 4],
+    /// Visual randomisation: the colour multiplier of each surface class as RGBA8 (x2, so
+    /// 128 is about 1), classes 0..7 in order; the last word is 1 when the view is randomised
+    /// at all (0: the baked colours exactly as they are).
+    tint: [[u32; 4]; 2],
+    /// The view's light: direction (xyz) and ambient (w).
+    light: [f32; 4],
+    /// The light baked into the vertex colours: direction (xyz) and ambient (w).
+    base_light: [f32; 4],
+}
+
+// Four vec4s on top of the 192 bytes of before: the block still fits the 256-byte alignment
+// of uniform offsets (llvmpipe's and most GPUs'), so the per-view stride does not grow.
+const _: () = assert!(std::mem::size_of::<ViewUniform>() == 256);
+
+/// RGB multipliers in [0, 2] packed as RGBA8 (as WGSL's `unpack4x8unorm(x) * 2` reads it).
+fn pack_tint(t: [f32; 3]) -> u32 {
+    let q = |v: f32| ((v / 2.0).clamp(0.0, 1.0) * 255.0).round() as u32;
+    q(t[0]) | (q(t[1]) << 8) | (q(t[2]) << 16) | (255 << 24)
+}
+
+fn mul3(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [(a[0] * b[0]).clamp(0.0, 1.0), (a[1] * b[1]).clamp(0.0, 1.0), (a[2] * b[2]).clamp(0.0, 1.0)]
 }
 
 fn v4(v: [f32; 3], w: f32) -> [f32; 4] {
     [v[0], v[1], v[2], w]
+}
+
+/// Writes a randomised view's tints, light, sky and ground colours into its uniform block.
+fn randomise(u: &mut ViewUniform, look: &Appearance, l: &ViewLook) {
+    let mut words = [0u32; 8];
+    for (w, t) in words.iter_mut().zip(&l.tint) {
+        *w = pack_tint(*t);
+    }
+    words[7] = 1;
+    u.tint = [[words[0], words[1], words[2], words[3]], [words[4], words[5], words[6], words[7]]];
+    let [x, y, z] = look.light;
+    let az = y.atan2(x) + l.light_azimuth;
+    let el = (z.clamp(-1.0, 1.0).asin() + l.light_elevation).clamp(0.3, 1.5);
+    u.light = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin(), (look.ambient + l.ambient).clamp(0.2, 0.9)];
+    u.sky_top = v4(mul3(look.sky_top, l.sky_top), 1.0);
+    u.sky_horizon = v4(mul3(look.sky_horizon, l.sky_horizon), 1.0);
+    u.ground = v4(mul3(look.ground, l.ground), 1.0);
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -345,7 +385,7 @@ impl BatchRenderer {
         let vertex_layout = [Some(wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<Vertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4],
+            attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4, 2 => Snorm8x4],
         })];
         let pipeline = |label: &str, vs: &str, fs: &str, buffers: &[Option<wgpu::VertexBufferLayout>], depth: bool| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
@@ -523,22 +563,47 @@ impl BatchRenderer {
     /// `out[i * 3 * H * W..(i + 1) * 3 * H * W]`, channel `c`, row `y`, column `x` at
     /// `c * H * W + y * W + x` within it. `out.len()` must be `cameras.len() * 3 * H * W`.
     pub fn render(&mut self, cameras: &[Camera], out: &mut [u8]) -> Result<(), RenderError> {
-        self.draw(cameras, None, out)
+        self.draw(cameras, None, None, out)
     }
 
     /// [`BatchRenderer::render`] for a renderer made [`with_tracks`](Self::with_tracks): view
     /// `i` is on track `track_of[i]` (an index into the tracks it was made with).
     pub fn render_on(&mut self, cameras: &[Camera], track_of: &[usize], out: &mut [u8]) -> Result<(), RenderError> {
+        self.render_looks(cameras, track_of, None, out)
+    }
+
+    /// [`BatchRenderer::render_on`] with a [`ViewLook`] a view (`looks[i]` for view `i`):
+    /// each view's colours, sky and light changed in the shaders, in the same single pass.
+    /// `None` draws the renderer's look unchanged, byte for byte. The cameras are used as given: apply [`ViewLook::jitter`] first for the
+    /// camera jitter.
+    pub fn render_looks(
+        &mut self,
+        cameras: &[Camera],
+        track_of: &[usize],
+        looks: Option<&[ViewLook]>,
+        out: &mut [u8],
+    ) -> Result<(), RenderError> {
+        if let Some(l) = looks
+            && l.len() != cameras.len()
+        {
+            return Err(RenderError::BadTracks(format!("{} looks for {} views", l.len(), cameras.len())));
+        }
         if track_of.len() != cameras.len() {
             return Err(RenderError::BadTracks(format!("{} track indices for {} views", track_of.len(), cameras.len())));
         }
         if let Some((i, &k)) = track_of.iter().enumerate().find(|(_, k)| **k >= self.scenes.len()) {
             return Err(RenderError::BadTracks(format!("view {i} is on track {k}, but the renderer has {}", self.scenes.len())));
         }
-        self.draw(cameras, Some(track_of), out)
+        self.draw(cameras, Some(track_of), looks, out)
     }
 
-    fn draw(&mut self, cameras: &[Camera], track_of: Option<&[usize]>, out: &mut [u8]) -> Result<(), RenderError> {
+    fn draw(
+        &mut self,
+        cameras: &[Camera],
+        track_of: Option<&[usize]>,
+        looks: Option<&[ViewLook]>,
+        out: &mut [u8],
+    ) -> Result<(), RenderError> {
         let n = cameras.len();
         if n > self.max_views {
             return Err(RenderError::TooManyViews { requested: n, max: self.max_views });
@@ -564,7 +629,8 @@ impl BatchRenderer {
         for (i, cam) in cameras.iter().enumerate() {
             let scene = &self.scenes[track_of.map_or(0, |t| t[i])];
             let f = view::frame(cam, scene.origin).map_err(|reason| RenderError::BadCamera { index: i, reason })?;
-            let u = ViewUniform {
+            let base_light = v4(self.look.light, self.look.ambient);
+            let mut u = ViewUniform {
                 view_proj: view::view_proj(&f, self.tan_x, self.tan_y).to_cols_array_2d(),
                 eye: v4(f.eye.to_array(), 1.0),
                 fwd: v4(f.fwd.to_array(), 0.0),
@@ -574,7 +640,13 @@ impl BatchRenderer {
                 sky_horizon: v4(self.look.sky_horizon, 1.0),
                 ground: v4(self.look.ground, 1.0),
                 fog: [FOG_START, FOG_END, FOG_MAX, GROUND_EYE_HEIGHT],
+                tint: [[0; 4]; 2],
+                light: base_light,
+                base_light,
             };
+            if let Some(l) = looks {
+                randomise(&mut u, &self.look, &l[i]);
+            }
             let at = i * self.uniform_stride;
             self.uniform_bytes[at..at + std::mem::size_of::<ViewUniform>()].copy_from_slice(bytemuck::bytes_of(&u));
             view::cull(&f, self.tan_x, self.tan_y, &scene.chunks, self.culling, &mut self.ranges, &mut self.detail_scratch);

@@ -39,13 +39,40 @@ const BARRIER_HEIGHT: f64 = 1.2;
 /// Spacing of the pairs of trackside objects along the track (m).
 const OBJECT_SPACING: f64 = 30.0;
 
-/// One vertex: world position (relative to the scene origin) and its flat-shaded colour.
+/// One vertex: world position (relative to the scene origin), its flat-shaded colour, and for
+/// the per-view visual randomisation its face's unit normal (`normal[..3]`, x127) and its
+/// [`SurfaceClass`] (`normal[3]`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
 pub struct Vertex {
     pub position: [f32; 3],
     pub color: [u8; 4],
+    pub normal: [i8; 4],
 }
+
+/// What a vertex belongs to, for the per-view colour multipliers of the visual randomisation
+/// (`crate::batch::ViewLook`): one multiplier a class.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(u8)]
+pub enum SurfaceClass {
+    /// The road surface (whatever it is made of).
+    Road = 0,
+    /// Edge lines.
+    Line = 1,
+    /// Kerbs: the white band and the red blocks.
+    Kerb = 2,
+    /// Run-off ground (grass, gravel, ...) and flat borders.
+    Side = 3,
+    /// Sand run-off.
+    Sand = 4,
+    /// Barriers and low walls.
+    Barrier = 5,
+    /// Trackside objects: trees, posts, boards.
+    Object = 6,
+}
+
+/// Number of [`SurfaceClass`]es.
+pub const SURFACE_CLASSES: usize = 7;
 
 /// An RGB colour in [0, 1].
 pub type Rgb = [f32; 3];
@@ -392,6 +419,8 @@ struct Builder<'a> {
     detail_indices: Vec<u32>,
     /// Whether pushes go to the detail part.
     to_detail: bool,
+    /// The class of what is being pushed.
+    class: SurfaceClass,
 }
 
 impl Builder<'_> {
@@ -405,14 +434,18 @@ impl Builder<'_> {
         [c(color[0]), c(color[1]), c(color[2]), 255]
     }
 
-    /// Adds a vertex, returns its index (within its part).
-    fn push(&mut self, p: P3, color: [u8; 4]) -> u32 {
+    /// Adds a vertex with the face normal `n` (any length), returns its index (within its part).
+    fn push(&mut self, p: P3, color: [u8; 4], n: P3) -> u32 {
         let o = self.origin;
+        let len = dot(n, n).sqrt();
+        let q = |v: f64| if len > 0.0 { (v / len * 127.0).round() as i8 } else { 0 };
+        let normal = [q(n[0]), q(n[1]), q(n[2]), self.class as i8];
         let target = if self.to_detail { &mut self.detail } else { &mut self.vertices };
         let index = target.len() as u32;
         target.push(Vertex {
             position: [(p[0] - o[0]) as f32, (p[1] - o[1]) as f32, (p[2] - o[2]) as f32],
             color,
+            normal,
         });
         index
     }
@@ -424,9 +457,9 @@ impl Builder<'_> {
             n = [-n[0], -n[1], -n[2]];
         }
         let col = self.shade(color, n);
-        let ia = self.push(a, col);
-        let ib = self.push(b, col);
-        let ic = self.push(c, col);
+        let ia = self.push(a, col, n);
+        let ib = self.push(b, col, n);
+        let ic = self.push(c, col, n);
         self.triangle_indices(&[ia, ib, ic]);
     }
 
@@ -437,7 +470,7 @@ impl Builder<'_> {
             n = [-n[0], -n[1], -n[2]];
         }
         let col = self.shade(color, n);
-        let [ia, ib, ic, id] = [a, b, c, d].map(|p| self.push(p, col));
+        let [ia, ib, ic, id] = [a, b, c, d].map(|p| self.push(p, col, n));
         self.triangle_indices(&[ia, ib, ic, ia, ic, id]);
     }
 
@@ -458,6 +491,7 @@ impl Builder<'_> {
 
     /// A tree: a trunk panel facing the road and a four-sided pyramid crown.
     fn tree(&mut self, base: P3, heading: f64, size: f64, toward: P3) {
+        self.class = SurfaceClass::Object;
         let look = self.look.clone();
         let crown_bottom = 1.4 * size;
         self.panel(base, heading, 0.25 * size, 0.0, crown_bottom + 0.2, look.trunk, toward);
@@ -608,6 +642,7 @@ pub fn build(track: &Track, look: &Appearance) -> SceneMesh {
         detail: Vec::new(),
         detail_indices: Vec::new(),
         to_detail: false,
+        class: SurfaceClass::Road,
     };
     let len = track.length();
     let closed = track.closure_gap() < 1.0;
@@ -729,8 +764,10 @@ fn cross_section(b: &mut Builder, track: &Track, p0: &CenterPose, p1: &CenterPos
     };
     let inner = half - LINE_WIDTH;
     // Road, and its edge lines a little above it (detail).
+    b.class = SurfaceClass::Road;
     band(b, -half, half, -half, half, step.road);
     if step.lines {
+        b.class = SurfaceClass::Line;
         b.to_detail = true;
         let line = |b: &mut Builder, l0: f64, l1: f64| {
             let at = |p: &CenterPose, l: f64| surface(p, l, LINE_LIFT);
@@ -752,6 +789,11 @@ fn cross_section(b: &mut Builder, track: &Track, p0: &CenterPose, p1: &CenterPos
         if let Some((style, width, height, color)) = s.border {
             // The border lies within the physics run-off (see docs/rendering.md).
             let (k0, k1) = (half + width.min(w0), half + width.min(w1));
+            b.class = match style {
+                BorderStyle::Curb => SurfaceClass::Kerb,
+                BorderStyle::Wall => SurfaceClass::Barrier,
+                BorderStyle::Plan => SurfaceClass::Side,
+            };
             if style == BorderStyle::Wall {
                 let h = if height > 0.0 { height } else { BARRIER_HEIGHT };
                 let (e0, e1) = (|z| surface(p0, sign * half, z), |z| surface(p1, sign * half, z));
@@ -765,11 +807,13 @@ fn cross_section(b: &mut Builder, track: &Track, p0: &CenterPose, p1: &CenterPos
             l1 = k1;
         }
         if half + w0 > l0 + 1e-3 || half + w1 > l1 + 1e-3 {
+            b.class = if s.ground == look.sand { SurfaceClass::Sand } else { SurfaceClass::Side };
             band(b, sign * l0, sign * (half + w0), sign * l1, sign * (half + w1), s.ground);
         }
         // The barrier's face towards the road.
         let (o0, o1) = (sign * (half + w0), sign * (half + w1));
         let h = s.barrier_height;
+        b.class = SurfaceClass::Barrier;
         b.quad(surface(p0, o0, 0.0), surface(p1, o1, 0.0), surface(p1, o1, h), surface(p0, o0, h), s.barrier, toward_road);
     };
     side(b, 1.0, &step.left, bl0, bl1);
@@ -782,6 +826,7 @@ fn cross_section(b: &mut Builder, track: &Track, p0: &CenterPose, p1: &CenterPos
 #[allow(clippy::too_many_arguments)]
 fn kerb_blocks(b: &mut Builder, track: &Track, s0: f64, s1: f64, half: f64, sign: f64, width: f64) {
     let color = b.look.kerb_red;
+    b.class = SurfaceClass::Kerb;
     let mut j = (s0 / KERB_BLOCK).floor() as i64;
     loop {
         let (a, e) = (j as f64 * KERB_BLOCK, (j + 1) as f64 * KERB_BLOCK);
@@ -834,11 +879,13 @@ fn place_pair(b: &mut Builder, track: &Track, s: f64, h: u64) {
         match kind {
             0..=3 => b.tree(base, p.heading, size, toward),
             4 | 5 => {
+                b.class = SurfaceClass::Object;
                 b.to_detail = true;
                 b.panel(base, p.heading, 0.15, 0.0, 1.3, b.look.post, toward);
                 b.to_detail = false;
             }
             _ => {
+                b.class = SurfaceClass::Object;
                 b.to_detail = true;
                 b.panel(base, p.heading, 2.2, 0.0, 2.0, board_color, toward);
                 b.to_detail = false;
@@ -931,7 +978,7 @@ mod tests {
         let mesh = build(&track, &look);
         let shade = |c: Rgb| {
             let (vertices, indices, detail, detail_indices) = (vec![], vec![], vec![], vec![]);
-            let b = Builder { look: &look, origin: [0.0; 3], vertices, indices, detail, detail_indices, to_detail: false };
+            let b = Builder { look: &look, origin: [0.0; 3], vertices, indices, detail, detail_indices, to_detail: false, class: SurfaceClass::Road };
             b.shade(c, [0.0, 0.0, 1.0])
         };
         let has = |c: Rgb| mesh.vertices.iter().any(|v| v.color == shade(c));
