@@ -38,9 +38,8 @@ struct ViewUniform {
     sky_horizon: [f32; 4],
     ground: [f32; 4],
     fog: [f32; 4],
-    /// Visual randomisation: the colour multiplier of each surface class as RGBA8 (x2, so
-    /// 128 is about 1), classes 0..7 in order; the last word is 1 when the view is randomised
-    /// at all (0: the baked colours exactly as they are).
+    /// Visual randomisation (read by the `vs_mesh_vr` pipeline only): the colour multiplier
+    /// of each surface class as RGBA8 (x2, so 128 is about 1), classes 0..6 in order.
     tint: [[u32; 4]; 2],
     /// The view's light: direction (xyz) and ambient (w).
     light: [f32; 4],
@@ -72,7 +71,6 @@ fn randomise(u: &mut ViewUniform, look: &Appearance, l: &ViewLook) {
     for (w, t) in words.iter_mut().zip(&l.tint) {
         *w = pack_tint(*t);
     }
-    words[7] = 1;
     u.tint = [[words[0], words[1], words[2], words[3]], [words[4], words[5], words[6], words[7]]];
     let [x, y, z] = look.light;
     let az = y.atan2(x) + l.light_azimuth;
@@ -204,6 +202,8 @@ pub struct BatchRenderer {
     uniform_stride: usize,
     bind_group: wgpu::BindGroup,
     mesh_pipeline: wgpu::RenderPipeline,
+    /// The mesh under per-view visual randomisation ([`BatchRenderer::render_looks`]).
+    mesh_vr_pipeline: wgpu::RenderPipeline,
     background_pipeline: wgpu::RenderPipeline,
     vertex_buffer: wgpu::Buffer,
     index_buffer: wgpu::Buffer,
@@ -382,7 +382,14 @@ impl BatchRenderer {
             blend: None,
             write_mask: wgpu::ColorWrites::ALL,
         })];
+        // The plain pipeline reads position and colour only; the randomised one the normal and
+        // surface class too.
         let vertex_layout = [Some(wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<Vertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4],
+        })];
+        let vr_vertex_layout = [Some(wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<Vertex>() as u64,
             step_mode: wgpu::VertexStepMode::Vertex,
             attributes: &wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4, 2 => Snorm8x4],
@@ -421,6 +428,7 @@ impl BatchRenderer {
             })
         };
         let mesh_pipeline = pipeline("dirl-render mesh", "vs_mesh", "fs_mesh", &vertex_layout, true);
+        let mesh_vr_pipeline = pipeline("dirl-render mesh, randomised", "vs_mesh_vr", "fs_mesh", &vr_vertex_layout, true);
         let background_pipeline = pipeline("dirl-render background", "vs_background", "fs_background", &[], false);
 
         let vertex_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -492,6 +500,7 @@ impl BatchRenderer {
             uniform_stride,
             bind_group,
             mesh_pipeline,
+            mesh_vr_pipeline,
             background_pipeline,
             vertex_buffer,
             index_buffer,
@@ -680,7 +689,7 @@ impl BatchRenderer {
             let tile = |i: usize| ((i % self.cols) as u32 * w, (i / self.cols) as u32 * h);
             // The track mesh of every view first, then the sky and ground behind it: the
             // background is depth-tested at the far plane, so only uncovered pixels shade it.
-            pass.set_pipeline(&self.mesh_pipeline);
+            pass.set_pipeline(if looks.is_some() { &self.mesh_vr_pipeline } else { &self.mesh_pipeline });
             pass.set_vertex_buffer(0, self.vertex_buffer.slice(..));
             pass.set_index_buffer(self.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
             let mut start = 0;

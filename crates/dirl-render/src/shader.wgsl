@@ -2,8 +2,8 @@
 //  - background (drawn after the mesh): one full-viewport triangle per view; sky gradient above the horizon,
 //    hazy ground below it, computed from each pixel's view ray.
 //  - mesh: the track mesh, flat-shaded colours baked into the vertices, distance fog; with
-//    visual randomisation, each vertex's colour is relit for the view's light (from its face
-//    normal) and multiplied by the view's tint of its surface class.
+//    visual randomisation (vs_mesh_vr, its own pipeline), each vertex's colour is relit for the
+//    view's light (from its face normal) and multiplied by the view's tint of its surface class.
 
 struct View {
     view_proj: mat4x4<f32>,
@@ -17,8 +17,8 @@ struct View {
     ground: vec4<f32>,
     // Fog start (m), end (m), strength at the end, nominal eye height for the ground (m).
     fog: vec4<f32>,
-    // Visual randomisation: RGBA8 colour multipliers (x2) of the surface classes 0..7; word 7
-    // is 1 when the view is randomised at all.
+    // Visual randomisation (vs_mesh_vr): RGBA8 colour multipliers (x2) of the surface classes
+    // 0..6 in order.
     tint: array<vec4<u32>, 2>,
     // The view's light (direction xyz, ambient w) and the one baked into the vertex colours.
     light: vec4<f32>,
@@ -37,21 +37,43 @@ struct MeshOut {
 };
 
 @vertex
-fn vs_mesh(@location(0) pos: vec3<f32>, @location(1) color: vec4<f32>, @location(2) normal: vec4<f32>) -> MeshOut {
+fn vs_mesh(@location(0) pos: vec3<f32>, @location(1) color: vec4<f32>) -> MeshOut {
     var o: MeshOut;
     o.clip = view.view_proj * vec4<f32>(pos, 1.0);
     // Fog by depth along the view axis (clip w): no square root a vertex.
     let f = fog_amount(o.clip.w);
-    var c = color.rgb;
-    if view.tint[1].w != 0u {
-        // Relight: the baked colour is albedo x k(base light); scale it to k(view light).
-        let n = normal.xyz * inverseSqrt(max(dot(normal.xyz, normal.xyz), 1e-6));
-        let k0 = view.base_light.w + (1.0 - view.base_light.w) * max(dot(n, view.base_light.xyz), 0.0);
-        let k1 = view.light.w + (1.0 - view.light.w) * max(dot(n, view.light.xyz), 0.0);
-        let cls = min(u32(round(normal.w * 127.0)), 6u);
-        let tint = unpack4x8unorm(view.tint[cls / 4u][cls % 4u]).rgb * 2.0;
-        c = clamp(c * (k1 / max(k0, 0.05)) * tint, vec3<f32>(0.0), vec3<f32>(1.0));
-    }
+    o.color = mix(color.rgb, view.sky_horizon.rgb, f);
+    return o;
+}
+
+fn unpack_tint(w: u32) -> vec3<f32> {
+    return unpack4x8unorm(w).rgb * 2.0;
+}
+
+// The mesh under visual randomisation (a pipeline of its own, so that the plain one stays as
+// cheap as before): the baked colour is albedo x k(base light); scale it to k(view light) and
+// multiply it by the view's tint of the vertex's surface class. The normals are unit to
+// within their 8-bit rounding. Selects rather than an index into the tints: llvmpipe runs
+// vertices 8 at a time, where a per-vertex index into a uniform array is a slow gather.
+@vertex
+fn vs_mesh_vr(@location(0) pos: vec3<f32>, @location(1) color: vec4<f32>, @location(2) normal: vec4<f32>) -> MeshOut {
+    var o: MeshOut;
+    o.clip = view.view_proj * vec4<f32>(pos, 1.0);
+    let f = fog_amount(o.clip.w);
+    let n = normal.xyz;
+    let k0 = view.base_light.w + (1.0 - view.base_light.w) * max(dot(n, view.base_light.xyz), 0.0);
+    let k1 = view.light.w + (1.0 - view.light.w) * max(dot(n, view.light.xyz), 0.0);
+    let cls = normal.w * 127.0;
+    let a = view.tint[0];
+    let b = view.tint[1];
+    var t = unpack_tint(a.x);
+    t = select(t, unpack_tint(a.y), cls > 0.5);
+    t = select(t, unpack_tint(a.z), cls > 1.5);
+    t = select(t, unpack_tint(a.w), cls > 2.5);
+    t = select(t, unpack_tint(b.x), cls > 3.5);
+    t = select(t, unpack_tint(b.y), cls > 4.5);
+    t = select(t, unpack_tint(b.z), cls > 5.5);
+    let c = clamp(color.rgb * (k1 / max(k0, 0.05)) * t, vec3<f32>(0.0), vec3<f32>(1.0));
     o.color = mix(c, view.sky_horizon.rgb, f);
     return o;
 }
