@@ -7,15 +7,18 @@
 //!   the front-wheel angle that puts the car on the circle through that point,
 //!   `delta = atan(2 L sin(a) / d)` (L wheelbase, a the point's bearing, d its distance).
 //! - Speed: a plan computed once per track, `v_allowed(s)`, the highest speed from which the
-//!   car can still brake (at `brake_decel`) to every curve speed ahead, a curve speed being
-//!   `sqrt(lateral_accel * radius)`. Throttle and brake follow `v_allowed` a short reaction
+//!   car can still brake to every curve speed ahead, a curve speed being
+//!   `sqrt(lateral_accel * radius)`. It brakes at `brake_decel` times the load on the tyres
+//!   where the road bends vertically (`1 + v^2 z'' / g`, at most 1.15): less over a crest and
+//!   not at all where the car flies off one, so it slows before a crest or a jump that leads
+//!   into a curve, not in the air over it. Throttle and brake follow `v_allowed` a short reaction
 //!   time ahead with a proportional law; the speed limit drops when the car is far off the
 //!   axis or badly angled, so it recovers before it speeds up.
 
-use crate::car::CarSpec;
+use crate::car::{CarSpec, GRAVITY};
 use crate::physics::ChassisState;
 use crate::sensors::wrap_angle;
-use crate::track::{Track, TrackLocation};
+use crate::track::{CenterPose, Track, TrackLocation};
 
 /// The expert's tuning.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,6 +68,38 @@ impl ExpertParams {
     }
 }
 
+/// Most of the car's weight [`load`] counts on in a dip: the plan brakes at up to
+/// `1.15 * brake_decel` there (10.35 m/s^2 with the default 9), within what the brakes give
+/// at the expert's `max_brake` (about 10.7 m/s^2 before drag).
+const MAX_LOAD: f64 = 1.15;
+
+/// The load on the tyres, as a share of the car's weight, at speed `v` (m/s) where the road
+/// bends vertically by `vertical` (1/m, negative over a crest): `1 + v^2 vertical / g`, at
+/// most [`MAX_LOAD`], and 0 from the speed at which the car leaves the ground over a crest.
+fn load(v: f64, vertical: f64) -> f64 {
+    (1.0 + v * v * vertical / GRAVITY).clamp(0.0, MAX_LOAD)
+}
+
+/// Speed (m/s) from which the car leaves the ground over a crest of vertical curvature
+/// `vertical` (1/m, negative); infinite elsewhere.
+fn takeoff_speed(vertical: f64) -> f64 {
+    if vertical < 0.0 { (GRAVITY / -vertical).sqrt() } else { f64::INFINITY }
+}
+
+/// Where a car that leaves the ground at station `k`, at speed `v` (m/s) along a road of slope
+/// `slope`, comes down again: the first station whose road the ballistic path reaches (drag
+/// neglected; at most 200 m on).
+fn landing(st: &[CenterPose], k: usize, slope: f64, v: f64, ds: f64) -> usize {
+    let n = st.len();
+    let steps = ((200.0 / ds).ceil() as usize).min(n - 1);
+    (1..=steps)
+        .find(|&j| {
+            let x = j as f64 * ds;
+            st[k].z + slope * x - GRAVITY * x * x / (2.0 * v * v) <= st[(k + j) % n].z
+        })
+        .map_or((k + steps) % n, |j| (k + j) % n)
+}
+
 /// The expert's speed plan for one track.
 #[derive(Clone, Debug)]
 pub struct ExpertPlan {
@@ -79,6 +114,13 @@ impl ExpertPlan {
         let st = track.stations();
         let n = st.len();
         let ds = track.station_spacing();
+        // The road's vertical curvature (1/m, negative over a crest), over +-3 stations so that
+        // the kinks between TORCS's elevation steps read as the bend the car's wheels follow.
+        let z = |i: usize| st[i % n].z;
+        let w = 3;
+        let vertical: Vec<f64> =
+            (0..n).map(|i| (z(i + w) - 2.0 * z(i) + z(i + n - w)) / (w as f64 * ds).powi(2)).collect();
+        let slope: Vec<f64> = (0..n).map(|i| (z(i + 1) - z(i + n - 1)) / (2.0 * ds)).collect();
         // Curve speed at each station: use the tightest curvature within +-3 m so that a
         // short tight step is not missed between stations.
         let curve: Vec<f64> = (0..n)
@@ -87,12 +129,28 @@ impl ExpertPlan {
                 if k > 1e-9 { (params.lateral_accel / k).sqrt().min(params.max_speed) } else { params.max_speed }
             })
             .collect();
-        let mut allowed = curve.clone();
-        // Backward passes around the ring: v_i = min(curve_i, sqrt(v_{i+1}^2 + 2 a ds)).
+        let mut allowed = curve;
+        // Backward passes around the ring: v_i = min(curve_i, sqrt(v_{i+1}^2 + 2 a ds)), the
+        // deceleration `a` = `brake_decel` times the load on the tyres at that speed: more in a
+        // dip, less over a crest, none where the car flies off it (it cannot brake in the air,
+        // so it brakes before the crest instead of arriving too fast at the curve after it).
         for _ in 0..2 {
             for k in (0..n).rev() {
                 let next = allowed[(k + 1) % n];
-                allowed[k] = allowed[k].min((next * next + 2.0 * params.brake_decel * ds).sqrt());
+                let a = params.brake_decel * load(next, vertical[k]);
+                let mut v = allowed[k].min((next * next + 2.0 * a * ds).sqrt());
+                // Taking off here, it must come down no faster than the plan allows where it
+                // lands (it cannot brake in the air): slow to that, or to the speed from which
+                // it stays on the ground; a slower car lands sooner, so check again (a few times).
+                let takeoff = takeoff_speed(vertical[k]);
+                for _ in 0..8 {
+                    let limit = if v > takeoff { allowed[landing(st, k, slope[k], v, ds)] } else { v };
+                    if v <= limit {
+                        break;
+                    }
+                    v = limit.max(takeoff);
+                }
+                allowed[k] = v;
             }
         }
         ExpertPlan { params, allowed, ds }

@@ -27,6 +27,14 @@ const GROUND_MARGIN: f64 = 3.0;
 const WALL_TOP: f64 = 1.5;
 const WALL_BOTTOM: f64 = -1.0;
 
+/// How far above its suspension's top each wheel's ray starts (m), the rest length longer by
+/// as much: rapier's ray-cast wheel measures the spring from where its ray starts, so the
+/// spring, its travel and every force are those of `CarSpec`'s suspension, but a car that
+/// lands hard enough to compress its springs past their travel (dirt-2's jumps) still finds
+/// the road under its wheels. Rays from the top of the suspension itself start under the
+/// road once the body sinks that far, miss it, and the car falls through the road.
+const RAY_HEADROOM: f64 = 0.5;
+
 /// Wheel order everywhere: front left, front right, rear left, rear right (as TORCS).
 pub const WHEELS: usize = 4;
 
@@ -214,7 +222,7 @@ impl CarWorld {
         };
         // Hard points: at rest the springs are compressed by g / (4 * stiffness).
         let static_compression = (GRAVITY / 4.0 / car.suspension_stiffness) as f32;
-        let hard_z = car.suspension_rest as f32 + car.wheel_radius as f32 - static_compression - car.cog_height as f32;
+        let hard_z = (car.suspension_rest + RAY_HEADROOM) as f32 + car.wheel_radius as f32 - static_compression - car.cog_height as f32;
         let front = ((1.0 - car.front_weight) * car.wheelbase) as f32;
         let rear = -(car.front_weight * car.wheelbase) as f32;
         let half_track = (car.track_width / 2.0) as f32;
@@ -223,7 +231,7 @@ impl CarWorld {
                 Vec3::new(wx, wy, hard_z),
                 -Vec3::Z,
                 -Vec3::Y,
-                car.suspension_rest as f32,
+                (car.suspension_rest + RAY_HEADROOM) as f32,
                 car.wheel_radius as f32,
                 &tuning,
             );

@@ -9,9 +9,10 @@
 //! line or an exact circular arc: a [`Piece`].
 //!
 //! Elevation follows TORCS too: each segment has left and right edge heights at its start and
-//! end (from `z start`/`z end`, their `left`/`right` forms, `grade`, and the banking angles),
-//! joined by a cubic Hermite spline whose end tangents default to zero (`profil spline`) or a
-//! straight line (`profil linear`).
+//! end (from `z start`/`z end`, their `left`/`right` forms, `grade`, and the banking angles;
+//! a `grade` holds for the segments after it until another is given, as TORCS's loader reads
+//! it with the last value as default), joined by a cubic Hermite spline whose end tangents
+//! default to zero (`profil spline`) or a straight line (`profil linear`).
 
 use super::xml::{MAX_HEIGHT, Profil, SegmentShape, SideSpec, TrackSpec};
 use crate::error::{Result, SimError};
@@ -148,6 +149,9 @@ pub fn build(spec: &TrackSpec, source: &str) -> Result<Geometry> {
     let main_left_wall = is_wall(&spec.left_barrier, true);
     let main_right_wall = is_wall(&spec.right_barrier, true);
     let (mut left_wall, mut right_wall) = (main_left_wall, main_right_wall);
+    // TORCS keeps the last `grade` given: a segment without one (and without `z end`) climbs
+    // or falls at the grade of the last segment that had one.
+    let mut grade: Option<f64> = None;
 
     for (index, seg) in spec.segments.iter().enumerate() {
         let err = |m: String| SimError::track(source, format!("segment {index} \"{}\": {m}", seg.name));
@@ -163,6 +167,7 @@ pub fn build(spec: &TrackSpec, source: &str) -> Result<Geometry> {
         let mut zsr = seg.z_start_right.unwrap_or(zer);
         let mut zel_s = seg.z_end_left.unwrap_or(zel);
         let mut zer_s = seg.z_end_right.unwrap_or(zer);
+        grade = seg.grade.or(grade);
         let zs = match seg.z_start {
             Some(z) => {
                 zsl = z;
@@ -175,7 +180,7 @@ pub fn build(spec: &TrackSpec, source: &str) -> Result<Geometry> {
             zel_s = z;
             zer_s = z;
             z
-        } else if let Some(g) = seg.grade {
+        } else if let Some(g) = grade {
             zs + length * g
         } else {
             (zel_s + zer_s) / 2.0
