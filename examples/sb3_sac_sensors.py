@@ -31,32 +31,38 @@ class Args:
     """control steps of the test drive (60 s)"""
     learning_starts: int = 1_000
     """random steps before SAC's first update"""
+    action_repeat: int = 1
+    """control steps (20 ms each) every action is held for"""
 
 
-def make_env(env_id: str, seed: int) -> VecNormalize:
+def make_env(env_id: str, seed: int, action_repeat: int = 1) -> VecNormalize:
     """The training env: one car, sensors flattened to a vector, observations normalised."""
-    env = gym.wrappers.FlattenObservation(gym.make(env_id, image=False, seed=seed))
+    env = gym.wrappers.FlattenObservation(gym.make(env_id, image=False, seed=seed, action_repeat=action_repeat))
     return VecNormalize(DummyVecEnv([lambda: env]), norm_obs=True, norm_reward=True, gamma=0.99)
 
 
-def drive(model: SAC, venv: VecNormalize, env_id: str, steps: int) -> dict:
+def drive(model: SAC, venv: VecNormalize, env_id: str, steps: int, action_repeat: int = 1) -> dict:
     """One deterministic drive from the start line on a fresh env, normalised with `venv`'s
-    statistics: distance (m), laps and why it ended."""
-    env = gym.wrappers.FlattenObservation(gym.make(env_id, image=False))
+    statistics, for at most `steps` control steps: distance (m), laps and why it ended (time,
+    truncated, or the termination's cause: crashed, off_track, backwards, stalled)."""
+    env = gym.wrappers.FlattenObservation(gym.make(env_id, image=False, action_repeat=action_repeat))
     names = env.unwrapped.sensor_names
     obs, _ = env.reset(seed=0)
     end, info = "time", {}
-    for _ in range(steps):
+    for _ in range(steps // action_repeat):
         action, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
         obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            end = "terminated" if terminated else "truncated"
+        if terminated:
+            end = next((k for k in ("crashed", "off_track", "backwards", "stalled") if info.get(k)), "terminated")
+            break
+        if truncated:
+            end = "truncated"
             break
     return {"distance_m": float(obs[names.index("distRaced")]), "laps": int(info.get("lap", 0)), "end": end}
 
 
 def train(args: Args) -> tuple[SAC, VecNormalize, float]:
-    venv = make_env(args.env_id, args.seed)
+    venv = make_env(args.env_id, args.seed, args.action_repeat)
     model = SAC("MlpPolicy", venv, learning_starts=args.learning_starts, seed=args.seed, verbose=0)
     t = time.perf_counter()
     model.learn(total_timesteps=args.steps)
@@ -66,4 +72,4 @@ def train(args: Args) -> tuple[SAC, VecNormalize, float]:
 if __name__ == "__main__":
     a = tyro.cli(Args)
     model, venv, sps = train(a)
-    print(f"{a.steps} steps at {sps:.0f} steps/s; test drive: {drive(model, venv, a.env_id, a.eval_steps)}")
+    print(f"{a.steps} steps at {sps:.0f} steps/s; test drive: {drive(model, venv, a.env_id, a.eval_steps, a.action_repeat)}")

@@ -23,7 +23,7 @@ def test_sb3_sac_on_sensors_trains_and_drives():
     line = out.strip().splitlines()[-1]
     assert line.startswith("600 steps at"), out
     drive = ast.literal_eval(line.split("test drive: ", 1)[1])
-    assert drive["end"] in ("time", "terminated", "truncated") and drive["distance_m"] >= 0, drive
+    assert drive["end"] in ("time", "truncated", "terminated", "crashed", "off_track", "backwards", "stalled") and drive["distance_m"] >= 0, drive
 
 
 def test_sb3_sac_on_images_trains_with_finite_losses():
