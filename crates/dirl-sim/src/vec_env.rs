@@ -39,6 +39,14 @@ fn check_num_envs(num_envs: usize) -> Result<()> {
     Ok(())
 }
 
+/// Every car's track index must name one of the batch's `num_tracks` tracks.
+fn check_assignment(track_of: &[usize], num_tracks: usize) -> Result<()> {
+    match track_of.iter().enumerate().find(|(_, k)| **k >= num_tracks) {
+        Some((car, &k)) => Err(SimError::invalid(format!("car {car} is assigned track {k}, but the batch has {num_tracks} tracks"))),
+        None => Ok(()),
+    }
+}
+
 /// The round-robin assignment of `num_envs` cars to `num_tracks` tracks: car i drives track
 /// `i % num_tracks`.
 pub fn round_robin(num_envs: usize, num_tracks: usize) -> Vec<usize> {
@@ -84,9 +92,7 @@ impl VecEnv {
         }
         let num_envs = track_of.len();
         check_num_envs(num_envs)?;
-        if let Some((car, &k)) = track_of.iter().enumerate().find(|(_, k)| **k >= configs.len()) {
-            return Err(SimError::invalid(format!("car {car} is assigned track {k}, but the batch has {} tracks", configs.len())));
-        }
+        check_assignment(&track_of, configs.len())?;
         let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
         if threads == 0 || threads > 1024 {
             return Err(SimError::invalid(format!("threads must be in 1..=1024, got {threads}")));
@@ -141,10 +147,7 @@ impl VecEnv {
         if track_of.len() != self.envs.len() {
             return Err(SimError::invalid(format!("track_of must hold {} track indices, got {}", self.envs.len(), track_of.len())));
         }
-        if let Some((car, &k)) = track_of.iter().enumerate().find(|(_, k)| **k >= self.configs.len()) {
-            return Err(SimError::invalid(format!("car {car} is assigned track {k}, but the batch has {} tracks", self.configs.len())));
-        }
-        Ok(())
+        check_assignment(track_of, self.configs.len())
     }
 
     pub fn envs(&self) -> &[Env] {
