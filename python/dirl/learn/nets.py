@@ -10,13 +10,15 @@ perception network and an action network, and the DDPG critic.
   works on what the environment returns.
 - `ActionNet`: FC `feature_dim`-10 -> heads: steer (tanh), throttle (sigmoid), brake (sigmoid).
 - Optionally (`NetConfig.affordances` > 0) a linear affordance head on the features, trained
-  beside the action heads to predict scaled true-state quantities (`dirl.il.AFFORDANCES`), so
+  beside the action heads to predict scaled true-state quantities (`dirl.learn.data.AFFORDANCES`), so
   that the features hold what a reward such as eq7 needs; the policy does not use it.
 - `Critic`: Q(features, action) -> one value (a single Q-value is the correct DDPG critic; the
   paper's "values of three actions" would be a different algorithm).
+- `Ensemble`: K modules of one structure as one batched computation (AMDDPG's sub-policies).
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import asdict, dataclass
 
 import torch
@@ -125,6 +127,39 @@ class Critic(nn.Module):
 
     def forward(self, features: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([features, actions], dim=1)).squeeze(1)
+
+
+class Ensemble(nn.Module):
+    """K modules of one structure run as one computation on inputs with a leading K axis. With
+    K > 1 their parameters are stacked (K, ...) and the members run under `torch.vmap` of
+    `functional_call` (AMDDPG's K actors or critics update in one step of one optimiser). With
+    K = 1 it holds the module itself and calls it, so it computes exactly what that module does."""
+
+    def __init__(self, modules: list[nn.Module]):
+        super().__init__()
+        self.k = len(modules)
+        if self.k == 1:
+            self.one = modules[0]
+            return
+        params, _ = torch.func.stack_module_state(modules)
+        self._names = list(params)
+        self.stacked = nn.ParameterList([nn.Parameter(p.detach().clone()) for p in params.values()])
+        self._base = [copy.deepcopy(modules[0]).to("meta")]  # a list: not a submodule, no state
+
+    def forward(self, *xs: torch.Tensor) -> torch.Tensor:
+        if self.k == 1:
+            return self.one(*(x[0] for x in xs)).unsqueeze(0)
+        base = self._base[0]
+        params = dict(zip(self._names, self.stacked, strict=True))
+        return torch.vmap(lambda p, *a: torch.func.functional_call(base, p, a))(params, *xs)
+
+    def member(self, k: int, like: nn.Module) -> nn.Module:
+        """A copy of `like` (a module of the members' structure) with member k's parameters."""
+        if self.k == 1:
+            return copy.deepcopy(self.one)
+        out = copy.deepcopy(like)
+        out.load_state_dict({n: p[k].detach().clone() for n, p in zip(self._names, self.stacked, strict=True)})
+        return out
 
 
 def flush_denormals() -> None:

@@ -1,0 +1,258 @@
+"""`python -m dirl.train`: the DIRL pipeline (or one of its baselines) as one command.
+
+    data -> IL with DAgger -> split -> RL (DDPG, DIRL, AMDDPG) -> evaluation -> report
+
+With no arguments: on the built-in default track, collect expert demonstrations, train the IL
+network with DAgger, split it, fine-tune with DDPG (DIRL), evaluate, and write a report, in
+`runs/<track>__<algo>__<seed>__<timestamp>/`:
+
+    config.toml          every option of the run (`--resume` rebuilds the run from it)
+    il/                  dataset.npz (images, expert actions, metadata), il.pt, dagger.csv
+    rl/                  episodes.csv, updates.csv, latest.pt + replay.bin (and the generation
+                         before them: previous.pt + replay.previous.bin), best.pt, tests.csv
+    tb/                  TensorBoard scalars
+    eval.json, summary.json, report.md, *.png
+
+Options: `--config FILE` (TOML or YAML, the sections and keys of `--help`), `--quick` (tiny
+budgets, for smoke tests), `--resume RUN` (continue a run from its last checkpoint, after a
+crash or Ctrl-C, which writes one and exits cleanly; its cars start new episodes and its
+exploration noise restarts, its weights, optimisers, replay, counters and random stream are
+restored), then any option of the tree, e.g. `--rl.batch-size 512 --run.track g-track-1`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+from dirl.learn.config import RL_ALGOS, TrainConfig, cli, save_file
+from dirl.learn.progress import Bar
+
+RL_FORMAT = "dirl-rl-checkpoint-2"
+
+
+def run_dir_for(cfg: TrainConfig) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    track = Path(cfg.run.track).stem if cfg.run.track.endswith(".xml") else cfg.run.track
+    d = Path(cfg.run.out) / f"{track}__{cfg.run.algo}__{cfg.run.seed}__{stamp}"
+    k = 1
+    while d.exists():
+        d = Path(f"{d}-{k}")
+        k += 1
+    return d
+
+
+def il_stage(cfg: TrainConfig, run: Path, bar: Bar):
+    """The IL net (reused, resumed or trained with DAgger) and its round rows."""
+    from dirl.learn.dagger import run_dagger
+    from dirl.learn.report import write_csv
+    from dirl.learn.split import load_il_checkpoint
+
+    for path, what in ((cfg.run.il_checkpoint, "reusing"), (run / "il" / "il.pt", "resuming with")):
+        if path and Path(path).is_file():
+            net, ck = load_il_checkpoint(path)
+            bar.log(f"[il] {what} {path}")
+            return net, ck.get("rounds", [])
+    if cfg.run.il_checkpoint:
+        raise SystemExit(f"--run.il-checkpoint {cfg.run.il_checkpoint}: no such file")
+    res = run_dagger(cfg, run / "il", progress=bar, rounds=0 if cfg.run.algo == "il" else None)
+    write_csv(run / "il" / "dagger.csv", res["rounds"])
+    return res["net"], res["rounds"]
+
+
+def test_score(test: dict) -> tuple[bool, float]:
+    """How test drives rank for best.pt: a completed lap first, then the 3000-step return."""
+    return (test["laps"] >= 1, test["return_3000"])
+
+
+def drive_test(cfg: TrainConfig, policy, track: str | None = None) -> dict:
+    from dirl.learn.evaluate import test_drive
+
+    return test_drive(policy, track or cfg.run.track, cfg.run.reward, cfg.eval.steps, cfg.rl.action_repeat,
+                      cfg.run.image_size)
+
+
+def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
+    import dirl
+    from dirl.learn.report import write_csv
+    from dirl.learn.rl.loop import Hooks, make_state, train_rl
+    from dirl.learn.storage import load_generation, save_checkpoint, save_generation
+
+    rl = run / "rl"
+    rl.mkdir(parents=True, exist_ok=True)
+    resume = None
+    if (found := load_generation(rl, bar.log)) is not None:
+        ck, replay_path = found
+        if ck.get("format") != RL_FORMAT:
+            raise SystemExit(f"{rl}: checkpoint format {ck.get('format')!r}, this dirl reads {RL_FORMAT!r}")
+        resume = {**ck, "ring": dirl.ReplayRing.load(str(replay_path))}
+        bar.log(f"[rl] resuming at {ck['env_steps']} env steps, {len(ck['episodes'])} episodes")
+    st = make_state(cfg, il_net, resume)
+    tb = None
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+
+        tb = SummaryWriter(str(run / "tb"))
+    except Exception as e:  # tensorboard missing: CSV logs only
+        bar.log(f"[rl] no TensorBoard logs ({e})")
+    best = [max((test_score(t) for t in st.tests), default=None)]
+
+    def state_dict() -> dict:
+        col = st.collector
+        return {"format": RL_FORMAT, "algo": cfg.run.algo, "learner": st.learner.state(), "env_steps": col.steps,
+                "updates": st.updates, "episodes": list(col.episodes), "tests": list(st.tests),
+                "noise_rng": col.noise.rng.bit_generator.state}
+
+    def checkpoint() -> None:
+        save_generation(rl, state_dict(), st.ring.save)
+
+    def evaluate(learner) -> dict:
+        """A greedy test drive; the best so far is kept in best.pt (learner's thread: the weights are those tested)."""
+        ev = {k: v for k, v in drive_test(cfg, learner.policy()).items() if k != "trajectory"}
+        if best[0] is None or test_score(ev) > best[0]:
+            best[0] = test_score(ev)
+            save_checkpoint(rl / "best.pt", {**state_dict(), "test": ev})
+        bar("test", {"env_steps": st.collector.steps, "episodes": len(st.collector.episodes), **ev})
+        return ev
+
+    def on_log(row: dict) -> None:
+        if tb is not None:
+            for k, v in row.items():
+                if k != "update":
+                    tb.add_scalar(f"update/{k}", v, row["env_steps"])
+
+    interrupted = {"flag": False}
+    old = signal.getsignal(signal.SIGINT)
+    signal.signal(signal.SIGINT, lambda signum, frame: interrupted.update(flag=True))
+    try:
+        res = train_rl(cfg, st, Hooks(evaluate=evaluate, on_log=on_log, on_progress=lambda s: bar("ddpg", s),
+                                      checkpoint=checkpoint, should_stop=lambda: interrupted["flag"]))
+    finally:
+        signal.signal(signal.SIGINT, old)
+    checkpoint()
+    bar.close()
+    write_csv(rl / "episodes.csv", st.collector.episodes)
+    write_csv(rl / "updates.csv", st.logs)
+    write_csv(rl / "tests.csv", st.tests)
+    if tb is not None:
+        for e in st.collector.episodes:
+            tb.add_scalar("episode/return", e["return"], e["episode"])
+            tb.add_scalar("episode/mean_speed_kmh", e["mean_speed_kmh"], e["episode"])
+        tb.close()
+    res |= {"learner": st.learner, "episodes": st.collector.episodes, "updates": st.logs, "evals": st.tests}
+    return res, interrupted["flag"]
+
+
+def load_learner(cfg: TrainConfig, il_net, checkpoint: Path, device=None):
+    """A learner of `cfg` with the weights of an RL checkpoint (latest.pt, best.pt)."""
+    import torch
+
+    from dirl.learn.rl.learner import Learner
+    from dirl.learn.storage import load_checkpoint
+
+    ck = load_checkpoint(checkpoint)
+    if ck.get("format") != RL_FORMAT:
+        raise ValueError(f"{checkpoint}: checkpoint format {ck.get('format')!r}, this dirl reads {RL_FORMAT!r}")
+    learner = Learner(cfg, il_net, device or torch.device("cpu"))
+    learner.load_state(ck["learner"])
+    return learner
+
+
+def load_run(run: Path, checkpoint: Path | None = None):
+    """A run folder's (learner with the weights of `checkpoint`, default rl/latest.pt; IL net; config), on the CPU."""
+    from dirl.learn.config import saved_config
+    from dirl.learn.split import load_il_checkpoint
+
+    cfg = saved_config(run)
+    cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, device="cpu"))
+    il_net, _ = load_il_checkpoint(cfg.run.il_checkpoint or run / "il" / "il.pt")
+    return load_learner(cfg, il_net, checkpoint or run / "rl" / "latest.pt"), il_net, cfg
+
+
+def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar) -> dict:
+    """Each policy's test drive from the start line and, with `eval.starts`, its drives from
+    that many random points (300 actions each, `evaluate.TEST_SEED`): `return_300_starts`
+    (mean, each drive counted up to its failure) and `fails_starts`."""
+    from dirl.learn.evaluate import TEST_SEED, from_starts
+
+    results = {}
+    for t in (cfg.run.track, *cfg.eval.tracks):
+        for name, pol in policies.items():
+            bar.log(f"[eval] {name} on {t}")
+            ev = drive_test(cfg, pol, t)
+            if cfg.eval.starts:
+                d = from_starts(pol, t, cfg.eval.starts, TEST_SEED, 300, cfg.run.reward, cfg.rl.action_repeat,
+                                cfg.run.image_size)
+                ev |= {"return_300_starts": float(d.returns[300].mean()), "fails_starts": int(d.failed.sum()),
+                       "returns_300_starts": d.returns[300].tolist()}
+            results[(t, name)] = ev
+    return results
+
+
+def first_lap_test(tests: list[dict]) -> dict | None:
+    """The first greedy test drive that completed a lap."""
+    return next((t for t in tests if int(t["laps"]) >= 1), None)
+
+
+def run(cfg: TrainConfig, resume: str = "") -> dict:
+    import torch
+
+    from dirl.learn.evaluate import net_policy
+    from dirl.learn.nets import pick_device
+    from dirl.learn.report import write_report
+
+    torch.set_num_threads(max(1, os.cpu_count() or 1))
+    bar = Bar(cfg.run.progress)
+    run_dir = Path(resume) if resume else run_dir_for(cfg)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    save_file(cfg, run_dir / "config.toml")
+    bar.log(f"[dirl] run folder {run_dir}")
+    wall = {}
+    t0 = time.perf_counter()
+    il_net, il_rounds = (None, []) if cfg.run.algo == "ddpg" else il_stage(cfg, run_dir, bar)
+    wall["il"] = time.perf_counter() - t0
+    device = pick_device(cfg.run.device)
+    policies, rl_res = {}, None
+    if il_net is not None and (cfg.eval.il or cfg.run.algo in ("il", "dagger")):
+        policies["il"] = net_policy(il_net.to(device), device)
+    if cfg.run.algo in RL_ALGOS:
+        t1 = time.perf_counter()
+        rl_res, interrupted = rl_stage(cfg, run_dir, il_net, bar)
+        wall["rl"] = time.perf_counter() - t1
+        if interrupted:
+            bar.log(f"[dirl] interrupted: checkpoint written; continue with --resume {run_dir}")
+            raise SystemExit(130)
+        policies[cfg.run.algo] = rl_res["learner"].policy()
+        if (run_dir / "rl" / "best.pt").is_file():
+            policies[f"{cfg.run.algo}-best"] = load_learner(cfg, il_net, run_dir / "rl" / "best.pt", device).policy()
+    t2 = time.perf_counter()
+    evals = evaluate_stage(cfg, policies, bar)
+    wall["evaluation"] = time.perf_counter() - t2
+    wall["total"] = time.perf_counter() - t0
+    summary = write_report(cfg, run_dir, il_rounds, rl_res, evals, wall, first_lap_test)
+    bar.log(f"[dirl] report: {run_dir / 'report.md'}")
+    for r in summary["evaluation"]:
+        bar.log(f"  {r['policy']:>14} on {r['track']}: return {r['total reward']:.0f} "
+                f"(300 steps: {r['return (300 steps)']:.0f}), {r['distance (m)']:.0f} m, "
+                f"{r['avg speed (km/h)']:.0f} km/h, completed: {r['track completed']}")
+    bar.log(f"  total time {wall['total']:.0f} s")
+    summary["run_dir"] = str(run_dir)
+    return summary
+
+
+def main(argv: list[str] | None = None) -> None:
+    from dirl.learn.nets import flush_denormals
+
+    flush_denormals()
+    cfg, resume = cli(argv, __doc__)
+    try:
+        run(cfg, resume)
+    except KeyboardInterrupt:  # outside the RL stage, which checkpoints on Ctrl-C itself
+        print("[dirl] interrupted", file=sys.stderr)
+        raise SystemExit(130) from None
+
+
+__all__ = ["main", "run", "load_run", "load_learner", "evaluate_stage"]
