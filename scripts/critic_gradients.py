@@ -1,4 +1,4 @@
-"""What a DDPG-family run's critic says about the actions: dQ/da along a fixed drive.
+"""What a DIRL run's critic says about the actions: dQ/da along a fixed drive.
 
 Loads `<run>/rl/latest.pt` (or `--checkpoint`), drives the run's IL policy from the start line
 (the same states for every run of one IL policy), and at each step evaluates the run's critic
@@ -11,35 +11,41 @@ which actions go with which states (tiny exploration) gives gradients of one sig
 """
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import torch
 
-import dirl
-from dirl.il import eq7_zones
-from dirl.train import dirl_run_from_command_line
+from dirl.learn.evaluate import Starts, eq7_zones, net_policy, rollout
 
 
 def main() -> None:
-    args, learner, il, cfg = dirl_run_from_command_line(__doc__.splitlines()[0], "actions of the drive")
-    agent = learner.agents[0]
-    env = dirl.VecEnv(cfg.track, num_envs=1, seed=0, reward=cfg.reward, action_repeat=cfg.action_repeat,
-                      max_steps=10**6)
-    obs, _ = env.reset(seed=0)
-    i_v, i_d1 = env.sensor_names.index("speedX"), env.sensor_names.index("d1")
+    sys.path.insert(0, str(Path(__file__).parent))
+    from reward_zones import run_from_command_line
+
+    args, learner, il, cfg = run_from_command_line(__doc__.splitlines()[0], "actions of the drive")
+    agent = learner.agent
+    critic = agent.critic.one  # DIRL has one actor-critic pair
+    il_act = net_policy(il)
     rows = []
-    for _ in range(args.steps):
+
+    def probe_then_il(obs: dict, env) -> np.ndarray:
+        """The run's critic at the run's actor's action in this state; the IL policy drives on."""
         x = torch.from_numpy(learner.encode(obs["image"], obs["sensors"]))
-        a = agent.act(x).detach().requires_grad_(True)
-        q = agent.critic(agent.critic_encoder(x), a)
-        (grad,) = torch.autograd.grad(q.sum(), a)
-        rows.append((obs["sensors"][0, i_v], obs["sensors"][0, i_d1], q.item(), *grad[0].tolist(), *a.detach()[0].tolist()))
         with torch.no_grad():
-            il_action = il(torch.from_numpy(obs["image"])).numpy()
-        obs, _, term, _, _ = env.step(il_action)
-        if term[0]:
-            break
+            a = agent.act(x)[0]
+        a.requires_grad_(True)
+        q = critic(agent.critic_encoder(x), a)
+        (grad,) = torch.autograd.grad(q.sum(), a)
+        s, names = obs["sensors"][0], env.sensor_names
+        rows.append((s[names.index("speedX")], s[names.index("d1")], q.item(), *grad[0].tolist(), *a.detach()[0].tolist()))
+        return il_act(obs, env)
+
+    rollout(cfg.run.track, probe_then_il, Starts.line(), reward=cfg.run.reward, steps=args.steps,
+            action_repeat=cfg.rl.action_repeat, laps=None, horizons=(), image_size=cfg.run.image_size, record=False)
     r = np.array(rows)
-    print(f"{args.run.name} ({cfg.reward}), {len(r)} states of the IL policy's drive")
+    print(f"{args.run.name} ({cfg.run.reward}), {len(r)} states of the IL policy's drive")
     print("| zone | states | km/h | Q | dQ/dsteer | dQ/dthrottle | dQ/dbrake | share dQ/dthrottle < 0 | actor throttle | actor brake |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     zones = eq7_zones(r[:, 1])

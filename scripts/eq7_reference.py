@@ -2,16 +2,17 @@
 
 The expert steers (its pure pursuit at `--expert-speed`); the speed is eq7's: full throttle on
 straights, braking at `--decel` m/s^2 so as to reach `--curve-speed` km/h where the next curve
-starts, that speed held in curves (`dirl.yardstick`). Prints the eq7 return over the first 300,
-1,200 and 3,000 steps from the start line, beside the expert's own. `--action-repeat k` counts
-the returns in actions of k control steps, as `dirl.train` does. `--curve-speed` and `--decel`
-take comma-separated lists: one row per pair (the best plan of the family).
+starts, that speed held in curves (`dirl.learn.yardstick`). Prints the eq7 return over the first
+300, 1,200 and 3,000 steps from the start line, beside the expert's own. `--action-repeat k`
+counts the returns in actions of k control steps, as `python -m dirl.train` does.
+`--curve-speed` and `--decel` take comma-separated lists: one row per pair (the best plan of
+the family).
 
 `--il <il.pt>` also drives that IL policy and the eq7 plan with the IL policy's steering in
 place of the expert's: what a DIRL actor that keeps the IL steering (`configs/dirl-speed.toml`
-holds it 10x harder than the speed) can earn by its speed alone, if it drove the plan. The best
-plan of a grid is a ceiling for the runs in practice (docs/learning.md, session 9), not a proof
-that no speed policy does better.
+holds it 100x harder than the speed) can earn by its speed alone, if it drove the plan. The best
+plan of a grid is a ceiling for the runs in practice (docs/history.md), not a proof that no
+speed policy does better.
 
     python scripts/eq7_reference.py --track ../shared/tracks/g-track-1.xml --action-repeat 4 \\
         --curve-speed 47,50 --decel 6,8 --il runs/<run>/il/il.pt
@@ -20,12 +21,10 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-import torch
-
 import dirl
-from dirl.il import curve_stats, load_il_checkpoint, net_policy
-from dirl.yardstick import Act, drive, plan_with_steering, policy_driver
+from dirl.learn.evaluate import Act, Starts, net_policy, rollout
+from dirl.learn.split import load_il_checkpoint
+from dirl.learn.yardstick import expert, plan_with_steering
 
 
 def floats(text: str) -> list[float]:
@@ -44,22 +43,22 @@ def main() -> None:
     horizons = (300, 1200, 3000)
     steps = max(horizons)
     il = load_il_checkpoint(args.il)[0] if args.il else None
-    rows: list[tuple[str, Act]] = [(f"expert at {args.expert_speed}", lambda obs, env: env.expert_actions())]
+    rows: list[tuple[str, Act]] = [(f"expert at {args.expert_speed}", expert)]
     if il is not None:
-        rows.append(("IL", policy_driver(net_policy(il, torch.device("cpu")))))
+        rows.append(("IL", net_policy(il)))
     for cs in args.curve_speed:
         for dec in args.decel:
             rows.append((f"eq7 plan {cs:g} km/h, {dec:g} m/s^2", plan_with_steering(None, cs, dec)))
             if il is not None:
-                rows.append(("  the same, IL steering", plan_with_steering(il, cs, dec)))
+                rows.append(("  the same, IL steering", plan_with_steering(net_policy(il), cs, dec)))
     for name, act in rows:
-        with torch.no_grad():
-            r = drive(args.track, steps, act, args.action_repeat, image=il is not None, expert_speed=args.expert_speed)
-        v, pos, d1 = r["states"].T
-        stats = curve_stats(np.column_stack([np.zeros_like(v), np.zeros_like(v), v, pos, d1]))  # (x, y) unused
-        sums = ", ".join(f"{h} steps {r['rewards'][:h].sum():,.0f}" for h in horizons)
-        print(f"{name}: {sums}; curves {stats['speed_curves_kmh']:.1f} km/h, straights {stats['speed_straights_kmh']:.1f} km/h, "
-              f"abs(trackPos) in curves {stats['abs_trackpos_curves']:.3f}{'; FAILED' if r['failed'] else ''}", flush=True)
+        d = rollout(args.track, act, Starts.line(), reward="eq7", steps=steps, action_repeat=args.action_repeat,
+                    laps=None, horizons=horizons, image=il is not None,
+                    image_size=il.cfg.image_size if il is not None else (64, 64), expert_speed=args.expert_speed)
+        r = d.row(0)  # the zone figures from the states after each action
+        sums = ", ".join(f"{h} steps {r[f'return_{h}']:,.0f}" for h in horizons)
+        print(f"{name}: {sums}; curves {r['speed_curves_kmh']:.1f} km/h, straights {r['speed_straights_kmh']:.1f} km/h, "
+              f"abs(trackPos) in curves {r['abs_trackpos_curves']:.3f}{'; FAILED' if d.failed[0] else ''}", flush=True)
 
 
 if __name__ == "__main__":

@@ -3,10 +3,11 @@
 Every test drive of a run starts at the start line, so its 300-action return is one sample of
 a chaotic system (two actors that differ by 1e-7 differ there by up to 0.7%) and of one stretch
 of the track. This drives each run's final policy (`<run>/rl/latest.pt`, or `--checkpoint-name
-best.pt`), its IL policy and `dirl.yardstick`'s eq7 plan steered by that IL policy (50 km/h in
+best.pt`), its IL policy and the eq7 plan steered by that IL policy (50 km/h in
 curves, braking at 8 m/s^2: what a DIRL actor that keeps the IL steering could earn by its
-speed) from the same `--starts` random points of the track (on the axis, at rest;
-`dirl.yardstick.drive_from_starts`, the points fixed by `--seed`), with the run's reward and
+speed; `dirl.learn.yardstick.plan_with_steering`) from the same `--starts` random points of
+the track (on the axis, at rest; `dirl.learn.evaluate.from_starts`, the points fixed by
+`--seed`), each drive counted up to its first failure, with the run's reward and
 action repeat, and prints the mean returns, the ratios of the means to IL's, the median of
 the run's per-start ratios and the failures.
 
@@ -15,15 +16,14 @@ the run's per-start ratios and the failures.
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from dirl.il import net_policy
-from dirl.train import load_run_learner
-from dirl.yardstick import drive_from_starts, plan_with_steering, policy_driver
+from dirl.learn.config import saved_config
+from dirl.learn.evaluate import from_starts, net_policy
+from dirl.learn.pipeline import load_run
+from dirl.learn.yardstick import plan_with_steering
 
 
 def main() -> None:
@@ -39,26 +39,29 @@ def main() -> None:
     print(f"{'run':40s} {'IL':>8s} {'run':>8s} {'x IL':>6s} {'median':>6s} {'plan, IL steering':>18s}  fails")
     for run in args.runs:
         checkpoint = run / "rl" / args.checkpoint_name
-        if not (run / "config.json").is_file() or not checkpoint.is_file():
-            print(f"{run.name[-40:]:40s} skipped: not an RL run folder of dirl.train with {checkpoint.relative_to(run)}")
+        try:
+            algo = saved_config(run).run.algo
+        except ValueError as e:
+            print(f"{run.name[-40:]:40s} skipped: {e}")
             continue
-        if json.loads((run / "config.json").read_text()).get("algo") == "ddpg":
+        if algo == "ddpg":
             print(f"{run.name[-40:]:40s} skipped: a ddpg run has no IL policy to compare with")
             continue
-        learner, il, cfg = load_run_learner(run, checkpoint)
+        if not checkpoint.is_file():
+            print(f"{run.name[-40:]:40s} skipped: algo {algo}, no {checkpoint.relative_to(run)}")
+            continue
+        learner, il, cfg = load_run(run, checkpoint)
         drivers = {
-            "il": policy_driver(net_policy(il, torch.device("cpu"))),
-            "run": policy_driver(learner.policy()),
-            "plan": plan_with_steering(il),
+            "il": net_policy(il),
+            "run": learner.policy(),
+            "plan": plan_with_steering(net_policy(il)),
         }
-        res = {}
-        for name, act in drivers.items():
-            with torch.no_grad():
-                res[name] = drive_from_starts(cfg.track, args.starts, args.steps, act, cfg.action_repeat, cfg.reward,
-                                              args.seed)
-        il_ret, run_ret, plan_ret = res["il"]["return"], res["run"]["return"], res["plan"]["return"]
+        res = {name: from_starts(act, cfg.run.track, args.starts, args.seed, args.steps, cfg.run.reward,
+                                 cfg.rl.action_repeat, cfg.run.image_size)
+               for name, act in drivers.items()}
+        il_ret, run_ret, plan_ret = (res[k].returns[args.steps] for k in ("il", "run", "plan"))
         per_start = run_ret / np.where(np.abs(il_ret) > 1e-9, il_ret, np.nan)
-        fails = ", ".join(str(int(res[k]["failed"].sum())) for k in drivers)
+        fails = ", ".join(str(int(res[k].failed.sum())) for k in drivers)
         print(f"{run.name[-40:]:40s} {il_ret.mean():>8,.0f} {run_ret.mean():>8,.0f} {run_ret.mean() / il_ret.mean():>5.2f}x "
               f"{np.nanmedian(per_start):>5.2f}x {plan_ret.mean():>9,.0f} ({plan_ret.mean() / il_ret.mean():.2f}x)  {fails}")
 

@@ -4,7 +4,7 @@ Drives 8 cars with the IL policy from perturbed random starts, its throttle and 
 jittered so that speeds vary, records the 50-d features and the sensors, fits a ridge
 regression from the features to speedX, trackPos, angle and d1 on 3/4 of the states and
 prints R^2 and the rmse on the rest (d1 both as it is and capped at 100 m, as eq7 and the
-affordance targets see it). For a net trained with affordances (`--il-affordances`) it also
+affordance targets see it). For a net trained with affordances (`--il.affordances`) it also
 prints its affordance head's own R^2 on the same test states.
 
     python scripts/probe_il_features.py runs/<run>/il/il.pt --track ../shared/tracks/g-track-1.xml
@@ -17,7 +17,8 @@ import numpy as np
 import torch
 
 import dirl
-from dirl.il import AFFORDANCES, affordance_targets, load_il_checkpoint
+from dirl.learn.data import AFFORDANCES, affordance_targets
+from dirl.learn.split import load_il_checkpoint
 
 
 def main() -> None:
@@ -28,7 +29,8 @@ def main() -> None:
     args = p.parse_args()
     net, _ = load_il_checkpoint(args.checkpoint)
     net.eval()
-    env = dirl.VecEnv(args.track, num_envs=8, seed=1, random_start=True, perturb=0.3, max_steps=1500)
+    env = dirl.VecEnv(args.track, num_envs=8, seed=1, random_start=True, perturb=0.3, max_steps=1500,
+                      image_size=net.cfg.image_size)
     obs, _ = env.reset(seed=1)
     rng = np.random.default_rng(0)
     feats, sensors, heads = [], [], []
