@@ -48,7 +48,7 @@ def test_pyproject_declares_the_core_and_the_extras():
     assert deps == ["numpy", "gymnasium"]
     extras = meta["project"]["optional-dependencies"]
     learn = {d.split(">")[0].split("=")[0] for d in extras["learn"]}
-    assert {"torch", "matplotlib", "tensorboard", "tqdm", "pyyaml"} <= learn
+    assert {"torch", "matplotlib", "tensorboard", "tqdm", "pyyaml", "tyro", "tomli-w"} <= learn
     assert {"pytest", "stable-baselines3"} <= {d.split(">")[0].split("=")[0] for d in extras["test"]}
     # requires-python and the abi3 floor of the binding agree.
     floor = meta["project"]["requires-python"].removeprefix(">=")
@@ -57,7 +57,8 @@ def test_pyproject_declares_the_core_and_the_extras():
 
 
 def test_import_dirl_does_not_import_torch():
-    code = "import sys, dirl, dirl.envs, dirl.scr, dirl.view, dirl.demo; print(sorted(m for m in sys.modules if m.startswith('torch')))"
+    code = ("import sys, dirl, dirl.envs, dirl.scr, dirl.view, dirl.demo, dirl.learn, dirl.learn.config, "
+            "dirl.learn.evaluate; print(sorted(m for m in sys.modules if m.startswith('torch')))")
     assert run([sys.executable, "-c", code]).strip() == "[]"
 
 
@@ -84,7 +85,7 @@ def test_the_wheel_maturin_builds_installs_and_renders(tmp_path):
 def test_pip_install_learn_runs_the_quick_main_job(tmp_path):
     py = fresh_venv(tmp_path / "venv")
     run([str(py), "-m", "pip", "install", "-q", f"{ROOT}[learn]"])
-    run([str(py), "-m", "dirl.train", "--quick", "--out", str(tmp_path / "runs")], cwd=tmp_path)
+    run([str(py), "-m", "dirl.train", "--quick", "--run.out", str(tmp_path / "runs")], cwd=tmp_path)
     (run_dir,) = (tmp_path / "runs").iterdir()
     assert (run_dir / "report.md").is_file()
     rows = json.loads((run_dir / "summary.json").read_text())["evaluation"]

@@ -25,7 +25,7 @@ from torch import nn
 
 from dirl.learn.config import TrainConfig, to_dict
 from dirl.learn.data import AFFORDANCES, collect, collect_env, save_il_dataset
-from dirl.learn.evaluate import net_policy, test_drive
+from dirl.learn.evaluate import net_policy, start_line_drive
 from dirl.learn.nets import ILNet, NetConfig, pick_device
 from dirl.learn.split import save_il_checkpoint
 
@@ -114,7 +114,7 @@ def run_dagger(cfg: TrainConfig, out_dir: Path | None = None, progress: Progress
         losses = train(net, images, actions, il.epochs, il.max_updates, il.batch_size, il.lr, device, rng,
                        affordances, il.affordances, progress)
         train_s = time.perf_counter() - t0
-        ev = test_drive(act, run.track, run.reward, cfg.eval.steps, image_size=run.image_size, horizons=(300,))
+        ev = start_line_drive(act, run.track, run.reward, cfg.eval.steps, image_size=run.image_size, horizons=(300,))
         row = {"round": k, "beta": beta, "labels": len(actions), **cstats, "train_s": train_s, "loss": losses[-1],
                **{f"eval_{key}": v for key, v in ev.items() if key != "trajectory"}}
         rows.append(row)

@@ -126,13 +126,14 @@ def zone_stats(traj: np.ndarray) -> dict:
             "abs_trackpos_curves": mean(pos, zones["curve"])}
 
 
-def rollout(track, act: Act, starts: Starts = Starts.line(), *, reward: str = "eq7", steps: int = 6000,
+def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7", steps: int = 6000,
             action_repeat: int = 1, laps: int | None = 1, horizons: tuple[int, ...] = (300, LONG_HORIZON),
             image: bool = True, image_size=(64, 64), expert_speed: float = 1.0, record: bool = True,
             on_step: Callable[[int, dict, "dirl.VecEnv"], None] | None = None) -> Drives:
     """Drives `starts.count` cars with `act` (see the module doc). A car stops at its first
     failure, after `steps` actions, or (`laps` not None) once it has `laps` laps and has driven
     max(`horizons`) actions. `on_step(t, obs, env)` is called after every step (t from 1)."""
+    starts = starts or Starts.line()
     n = starts.count
     seed = 0 if starts.seed is None else starts.seed
     env = dirl.VecEnv(track, num_envs=n, seed=seed, reward=reward, max_steps=(steps + 1) * action_repeat,
@@ -181,7 +182,7 @@ def rollout(track, act: Act, starts: Starts = Starts.line(), *, reward: str = "e
                   [np.array(x, np.float32).reshape(-1, 5) for x in traj])
 
 
-def test_drive(act: Act, track, reward: str = "eq7", steps: int = 6000, action_repeat: int = 1,
+def start_line_drive(act: Act, track, reward: str = "eq7", steps: int = 6000, action_repeat: int = 1,
                image_size=(64, 64), laps: int = 1, horizons=(300, LONG_HORIZON)) -> dict:
     """One drive from the start line (the paper's test): the figures of `Drives.row`."""
     return rollout(track, act, Starts.line(), reward=reward, steps=steps, action_repeat=action_repeat, laps=laps,

@@ -32,7 +32,7 @@ import numpy as np
 
 import dirl
 from dirl.learn import pipeline as P
-from dirl.learn.config import QUICK, TrainConfig, from_dict, load_file, to_dict
+from dirl.learn.config import QUICK, TrainConfig, from_dict, load_file
 from dirl.learn.report import (
     plot_learning_curves,
     plot_return_300,

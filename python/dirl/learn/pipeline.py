@@ -69,9 +69,9 @@ def test_score(test: dict) -> tuple[bool, float]:
 
 
 def drive_test(cfg: TrainConfig, policy, track: str | None = None) -> dict:
-    from dirl.learn.evaluate import test_drive
+    from dirl.learn.evaluate import start_line_drive
 
-    return test_drive(policy, track or cfg.run.track, cfg.run.reward, cfg.eval.steps, cfg.rl.action_repeat,
+    return start_line_drive(policy, track or cfg.run.track, cfg.run.reward, cfg.eval.steps, cfg.rl.action_repeat,
                       cfg.run.image_size)
 
 

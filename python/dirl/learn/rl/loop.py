@@ -72,8 +72,9 @@ def make_state(cfg: TrainConfig, il_net: ILNet | None, resume: dict | None = Non
     return st
 
 
-def train_rl(cfg: TrainConfig, st: RLState, hooks: Hooks = Hooks()) -> dict:
+def train_rl(cfg: TrainConfig, st: RLState, hooks: Hooks | None = None) -> dict:
     """Runs until `rl.steps` env steps (or `rl.episodes` episodes). Returns throughput figures."""
+    hooks = hooks or Hooks()
     rl, col, learner, ring = cfg.rl, st.collector, st.learner, st.ring
     cond = threading.Condition()
     step_lock = threading.Lock()  # held by the collector's step, and by a checkpoint (ring and counters agree)

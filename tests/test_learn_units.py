@@ -1,0 +1,582 @@
+"""The learning package's parts, each against what it must compute: networks and the split,
+the DDPG update (targets, anchor, soft updates, AMDDPG's batched members), exploration, n-step
+transitions, DAgger's schedule, labels and round choice, the config tree, storage, the
+rollout's figures and the experiment's verdicts."""
+from __future__ import annotations
+
+import copy
+import io
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+import dirl
+from dirl.learn.config import TrainConfig, from_dict
+from dirl.learn.nets import (
+    ActionNet,
+    Critic,
+    Ensemble,
+    ILNet,
+    NetConfig,
+    PerceptionNet,
+    pick_device,
+)
+from dirl.learn.rl.agent import DDPG
+from dirl.learn.rl.noise import OUNoise, noise_scale
+from dirl.learn.rl.nstep import NStepAccumulator
+from dirl.learn.storage import (
+    CorruptFileError,
+    load_checkpoint,
+    load_dataset,
+    save_checkpoint,
+    save_dataset,
+)
+
+CPU = torch.device("cpu")
+
+
+def agent(actors=None, dim=50, **kw) -> DDPG:
+    args = dict(gamma=0.99, n_step=1, tau=0.01, actor_lr=1e-4, critic_lr=1e-3) | kw
+    return DDPG(actors or [ActionNet()], dim, **args)
+
+
+def batch(n=256, dim=50, seed=0) -> dict:
+    g = torch.Generator().manual_seed(seed)
+    return {"obs": torch.randn(n, dim, generator=g), "actions": torch.rand(n, 3, generator=g),
+            "rewards": torch.randn(n, generator=g), "next_obs": torch.randn(n, dim, generator=g),
+            "terminated": (torch.rand(n, generator=g) < 0.1).float()}
+
+
+def test_il_net_has_nine_layers_and_three_bounded_heads():
+    net = ILNet()
+    assert len([m for m in net.modules() if isinstance(m, torch.nn.Conv2d)]) == 5
+    assert len([m for m in net.modules() if isinstance(m, torch.nn.Linear)]) == 4
+    y = net(torch.randint(0, 256, (8, 3, 64, 64), dtype=torch.uint8))
+    assert y.shape == (8, 3) and (y[:, 0].abs() <= 1).all() and ((y[:, 1:] >= 0) & (y[:, 1:] <= 1)).all()
+
+
+def test_bad_image_shapes_raise():
+    with pytest.raises(ValueError, match=r"\(N, 3, H, W\)"):
+        ILNet()(torch.zeros(2, 64, 64, 3, dtype=torch.uint8))
+    with pytest.raises(ValueError, match="too small"):
+        PerceptionNet(NetConfig(image_size=(16, 16)))
+
+
+def test_perception_net_gives_the_same_features_whatever_the_memory_layout():
+    torch.manual_seed(0)
+    net = PerceptionNet()
+    x = torch.randint(0, 256, (4, 3, 64, 64), dtype=torch.uint8)
+    torch.testing.assert_close(net(x), net.fc(net.convs(x.float() / 255.0 - 0.5)), rtol=1e-5, atol=1e-5)
+
+
+def test_an_ensemble_of_one_is_the_module_and_of_k_each_member():
+    torch.manual_seed(0)
+    critics = [Critic(50, 3, 32) for _ in range(3)]
+    x, a = torch.randn(3, 8, 50), torch.rand(3, 8, 3)
+    one = Ensemble([critics[0]])
+    assert torch.equal(one(x[:1], a[:1])[0], critics[0](x[0], a[0]))
+    many = Ensemble(critics)
+    out = many(x, a)
+    for k in range(3):
+        torch.testing.assert_close(out[k], critics[k](x[k], a[k]), rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(many.member(k, Critic(50, 3, 32))(x[k], a[k]), out[k], rtol=1e-5, atol=1e-6)
+
+
+def test_critic_loss_on_a_fixed_batch_falls():
+    torch.manual_seed(0)
+    ag, b = agent(tau=1e-9), batch()
+    losses = [float(ag.update(**b, train_actor=False)["critic_loss"]) for _ in range(300)]
+    assert losses[-1] < 0.2 * losses[0], (losses[0], losses[-1])
+
+
+def test_one_update_changes_actor_and_critic_and_targets_follow_by_tau():
+    torch.manual_seed(0)
+    ag = agent(tau=0.01)
+    before = copy.deepcopy(ag.state_dict())
+    ag.update(**batch())
+    after = ag.state_dict()
+    for prefix in ("actor.", "critic.", "actor_target.", "critic_target."):
+        assert any(k.startswith(prefix) and not torch.equal(after[k], before[k]) for k in after), prefix
+    k, kt = "critic.one.net.0.weight", "critic_target.one.net.0.weight"
+    torch.testing.assert_close(after[kt], 0.99 * before[kt] + 0.01 * after[k])
+
+
+def test_the_critic_alone_learns_during_its_warm_up():
+    ag = agent()
+    before = copy.deepcopy(ag.state_dict())
+    ag.update(**batch(), train_actor=False)
+    after = ag.state_dict()
+    assert all(torch.equal(after[k], before[k]) for k in after if k.startswith("actor"))
+    assert any(not torch.equal(after[k], before[k]) for k in after if k.startswith("critic."))
+
+
+def _q_fitted_against_a_constant_target(terminated: float, n_step: int = 1, k: int = 1) -> torch.Tensor:
+    """Mean Q per member after 400 updates on one batch of reward 1, every target value 10."""
+    torch.manual_seed(0)
+    ag = agent([ActionNet() for _ in range(k)], gamma=0.9, tau=1e-9, critic_lr=3e-3, n_step=n_step)
+    with torch.no_grad():
+        for p in ag.critic_target.parameters():
+            p.zero_()
+        bias = ag.critic_target.one.net[-1].bias if k == 1 else ag.critic_target.stacked[-1]
+        bias.fill_(10.0)
+    b = batch(64 * k)
+    b["rewards"], b["terminated"] = torch.ones(64 * k), torch.full((64 * k,), terminated)
+    for _ in range(400):
+        ag.update(**b, train_actor=False)
+    with torch.no_grad():
+        obs = b["obs"].reshape(k, 64, -1)
+        return ag.critic(obs, b["actions"].reshape(k, 64, 3)).mean(1)
+
+
+def test_terminations_do_not_bootstrap_truncations_do():
+    """Q' = 10, reward 1, gamma 0.9: 1 for terminated transitions, 1 + 0.9 x 10 for the others
+    (truncations bootstrap: the ring marks them not terminated)."""
+    assert float(_q_fitted_against_a_constant_target(1.0)) == pytest.approx(1.0, abs=0.1)
+    assert float(_q_fitted_against_a_constant_target(0.0)) == pytest.approx(1.0 + 0.9 * 10.0, abs=0.3)
+
+
+def test_n_step_targets_bootstrap_with_gamma_to_the_n():
+    assert float(_q_fitted_against_a_constant_target(0.0, n_step=3)) == pytest.approx(1.0 + 0.9**3 * 10.0, abs=0.3)
+
+
+def test_amddpg_members_each_learn_their_own_batch_in_one_update():
+    """Three members, one update call: each critic fits the targets of its own rows."""
+    q = _q_fitted_against_a_constant_target(0.0, k=3)
+    np.testing.assert_allclose(q.numpy(), [10.0] * 3, atol=0.3)
+    torch.manual_seed(0)
+    ag = agent([ActionNet() for _ in range(3)])
+    b = batch(3 * 32)
+    before = [p.detach().clone() for p in ag.actor.parameters()]
+    stats = ag.update(**b)
+    assert {"critic_loss", "q", "actor_loss"} <= set(stats)
+    for p0, p1 in zip(before, ag.actor.parameters(), strict=True):  # every member's actor moved
+        assert all(not torch.equal(p0[m], p1[m]) for m in range(3))
+
+
+def test_the_il_anchor_pulls_the_actor_back_to_the_il_actor_per_dimension():
+    """With a flat critic (dQ/da = 0) only the pull acts: an actor moved away from its IL actor
+    comes back (all dims), only on the steering with dims (1, 0, 0), and not at all without it."""
+    torch.manual_seed(0)
+    il_actor, b = ActionNet(), batch(64)
+    gaps = {}
+    for name, w, dims in (("none", 0.0, (1, 1, 1)), ("all", 10.0, (1, 1, 1)), ("steer", 10.0, (1.0, 0.0, 0.0))):
+        actor = copy.deepcopy(il_actor)
+        with torch.no_grad():
+            actor.heads.bias.add_(torch.tensor([0.8, -1.0, 1.0]))
+        ag = agent([actor], actor_lr=1e-3, anchor=copy.deepcopy(il_actor) if w else None, il_anchor=w,
+                   il_anchor_dims=dims)
+        with torch.no_grad():
+            for p in ag.critic.parameters():
+                p.zero_()
+
+        def gap(ag=ag):
+            with torch.no_grad():
+                return (ag.actor.one(b["obs"]) - il_actor(b["obs"])).abs().mean(0)
+        start = gap()
+        for _ in range(300):
+            ag.update(**b)
+        gaps[name] = (start, gap())
+    torch.testing.assert_close(gaps["none"][1], gaps["none"][0])
+    assert (gaps["all"][1] < 0.1 * gaps["all"][0]).all(), gaps["all"]
+    s0, s1 = gaps["steer"]
+    assert s1[0] < 0.1 * s0[0] and (s1[1:] > 0.5 * s0[1:]).all(), (s0, s1)
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_ddpg_from_pixels_trains_its_encoders(shared):
+    """Shared: one encoder (the critic's), read by the actor and trained by the critic only;
+    separate: each has its own, and one update moves both."""
+    torch.manual_seed(0)
+    kw = {"critic_encoder": PerceptionNet()} | ({} if shared else {"actor_encoder": PerceptionNet()})
+    ag = agent(shared_encoder=shared, **kw)
+    g = torch.Generator().manual_seed(0)
+    b = {"obs": torch.randint(0, 256, (8, 3, 64, 64), generator=g, dtype=torch.uint8), "actions": torch.rand(8, 3),
+         "rewards": torch.randn(8), "next_obs": torch.randint(0, 256, (8, 3, 64, 64), generator=g, dtype=torch.uint8),
+         "terminated": torch.zeros(8)}
+    before = copy.deepcopy(ag.state_dict())
+    ag.update(**b)
+    after = ag.state_dict()
+    prefixes = ["actor.", "actor_target.", "critic.", "critic_encoder.", "critic_encoder_target."]
+    prefixes += [] if shared else ["actor_encoder.", "actor_encoder_target."]
+    for prefix in prefixes:
+        assert any(k.startswith(prefix) and not torch.equal(after[k], before[k]) for k in after), prefix
+    opt_params = {id(p) for g in ag.actor_opt.param_groups for p in g["params"]}
+    assert not opt_params & {id(p) for p in ag.critic_encoder.parameters()}
+    with pytest.raises(ValueError, match="shared encoder"):
+        agent(critic_encoder=PerceptionNet(), actor_encoder=PerceptionNet(), shared_encoder=True)
+
+
+def test_ou_noise_statistics_match_its_parameters():
+    theta, mu, sigma = np.array([0.6, 1.0, 1.0]), np.array([0.0, 0.5, -0.1]), np.array([0.3, 0.1, 0.05])
+    ou = OUNoise(4000, theta, mu, sigma, 0.02, np.random.default_rng(0))
+    for _ in range(2000):
+        x = ou.sample()
+    np.testing.assert_allclose(x.mean(0), mu, atol=0.02)
+    np.testing.assert_allclose(x.std(0), sigma / np.sqrt(2 * theta), rtol=0.08)
+    prev = ou.x.copy()
+    for _ in range(50):  # 1 s later the correlation is exp(-theta)
+        ou.sample()
+    corr = [np.corrcoef(prev[:, i], ou.x[:, i])[0, 1] for i in range(3)]
+    np.testing.assert_allclose(corr, np.exp(-theta), atol=0.06)
+
+
+def test_noise_scale_falls_to_a_tenth_over_the_budget_even_an_episode_budget():
+    from dirl.learn.rl.collector import noise_decay_steps
+
+    assert noise_scale(1.0, 100, 0) == 1.0 and noise_scale(1.0, 100, 50) == pytest.approx(0.55)
+    assert noise_scale(0.3, 100, 10**6) == pytest.approx(0.03)
+    episodes_only = from_dict(TrainConfig, {"rl": {"steps": 0, "episodes": 10, "max_episode_steps": 200}})
+    assert noise_decay_steps(episodes_only) == 2000  # not one step
+
+
+def _drive_accumulator(n: int, rewards: list[float], end: str):
+    acc = NStepAccumulator(n, 0.5, num_envs=2)
+    got = []
+    for t, r in enumerate(rewards):
+        last = t == len(rewards) - 1
+        out = acc.add(np.array([0]), np.array([[t]], np.float32), np.array([[t, 0, 0]], np.float32), np.array([r]),
+                      np.array([last and end == "terminated"]), np.array([last and end == "truncated"]),
+                      np.array([[t + 1]], np.float32))
+        if out is not None:
+            got.append(out)
+    return [np.concatenate(x) for x in zip(*got, strict=True)]
+
+
+def test_n_step_accumulator_sums_discounted_rewards_and_treats_episode_ends():
+    rewards = [1.0, 2.0, 4.0, 8.0, 16.0]
+    obs, act, rew, term, trunc, nxt = _drive_accumulator(1, rewards, "terminated")
+    assert rew.tolist() == rewards and nxt[:, 0].tolist() == [1, 2, 3, 4, 5] and term.tolist() == [0, 0, 0, 0, 1]
+    obs, act, rew, term, trunc, nxt = _drive_accumulator(3, rewards, "terminated")
+    assert obs[:, 0].tolist() == [0, 1, 2, 3, 4] and rew.tolist() == [3, 6, 12, 16, 16]
+    assert nxt[:, 0].tolist() == [3, 4, 5, 5, 5] and term.tolist() == [False, False, True, True, True]
+    obs, act, rew, term, trunc, nxt = _drive_accumulator(3, rewards, "truncated")
+    assert obs[:, 0].tolist() == [0, 1, 2] and trunc.tolist() == [False, False, True] and not term.any()
+    assert _drive_accumulator(3, [1.0, 2.0], "truncated") == []
+    with pytest.raises(ValueError, match="n_step"):
+        NStepAccumulator(0, 0.9, 1)
+
+
+def test_n_step_returns_are_per_car_when_cars_end_at_different_times():
+    """Two cars, n = 2, gamma 0.5: car 0 terminates at its step 1 while car 1 goes on; each
+    car's sums use its own rewards only."""
+    acc = NStepAccumulator(2, 0.5, num_envs=2)
+    o = lambda *v: np.array([[x] for x in v], np.float32)  # noqa: E731
+    a = np.zeros((2, 3), np.float32)
+    assert acc.add(np.array([0, 1]), o(0, 100), a, np.array([1.0, 10.0]), np.array([False, False]),
+                   np.array([False, False]), o(1, 101)) is None
+    out = acc.add(np.array([0, 1]), o(1, 101), a, np.array([2.0, 20.0]), np.array([True, False]),
+                  np.array([False, False]), o(2, 102))
+    obs, _, rew, term, _, nxt = out
+    got = {float(x): (float(r), bool(t), float(nx)) for x, r, t, nx in zip(obs[:, 0], rew, term, nxt[:, 0], strict=True)}
+    assert got == {0.0: (1 + 0.5 * 2, True, 2.0), 1.0: (2.0, True, 2.0), 100.0: (10 + 0.5 * 20, False, 102.0)}
+    out = acc.add(np.array([1]), o(102), a[:1], np.array([40.0]), np.array([False]), np.array([False]), o(103))
+    assert out[0][:, 0].tolist() == [101.0] and out[2].tolist() == [20 + 0.5 * 40]
+
+
+def test_config_every_option_round_trips_through_toml_and_is_in_help(tmp_path):
+    from dirl.learn.config import load_file, option_names, save_file
+
+    names = option_names()
+    assert len(names) == len(set(names)) > 40
+    cfg = from_dict(TrainConfig, {"run": {"algo": "amddpg", "track": "dirl-spirals", "image_size": [48, 64]},
+                                  "il": {"beta0": 0.25}, "rl": {"batch_size": 64, "ou_mu": [0, 0, 0], "noise": 0.5},
+                                  "eval": {"tracks": ["dirl-technical"]}})
+    save_file(cfg, tmp_path / "c.toml")
+    assert load_file(tmp_path / "c.toml") == cfg
+    assert load_file(tmp_path / "c.toml").run.image_size == (48, 64)
+    save_file(TrainConfig(), tmp_path / "d.toml")
+    assert load_file(tmp_path / "d.toml") == TrainConfig()  # None (rl.noise) round-trips as absent
+    out = subprocess.run([sys.executable, "-m", "dirl.train", "--help"], capture_output=True, text=True, timeout=120,
+                         env={"COLUMNS": "200", "PATH": ""})
+    assert out.returncode == 0, out.stderr
+    for name in names:
+        flag = "--" + name.replace("_", "-")
+        assert flag in out.stdout, flag
+    for meta in ("--config", "--quick", "--resume"):
+        assert meta in out.stdout
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"run": {"algo": "ppo"}}, "run.algo"), ({"rl": {"bogus": 1}}, "rl.bogus"), ({"rl": {"n_step": 0}}, "rl.n_step"),
+    ({"rl": {"ou_theta": [0, 1, 1]}}, "rl.ou_theta"), ({"rl": {"ou_sigma": [0.1, 0.2]}}, "rl.ou_sigma"),
+    ({"rl": {"action_repeat": 0}}, "rl.action_repeat"), ({"il": {"affordances": -1.0}}, "il.affordances"),
+    ({"rl": {"batch_size": "big"}}, "rl.batch_size"), ({"rl": {"updates_per_step": 0}}, "rl.updates_per_step"),
+    ({"run": {"algo": "ddpg"}, "rl": {"critic_sensors": True}}, "rl.critic_sensors"),
+    ({"run": {"reward": "eq9"}}, "run.reward"), ({"rl": {"steps": 0, "episodes": 0}}, "rl.steps"),
+])
+def test_bad_options_are_refused_with_their_name(bad, match):
+    with pytest.raises(ValueError, match=match.replace(".", r"\.")):
+        from_dict(TrainConfig, bad)
+
+
+def test_the_shipped_preset_parses():
+    from pathlib import Path
+
+    from dirl.learn.config import load_file
+
+    cfg = load_file(Path(__file__).parent.parent / "configs" / "dirl-speed.toml")
+    assert cfg.rl.action_repeat == 4 and cfg.rl.critic_sensors and cfg.rl.il_anchor_dims == (10.0, 0.1, 0.1)
+    assert cfg.il.affordances == 1.0 and cfg.noise == 1.0 and TrainConfig().noise == 0.3
+    assert from_dict(TrainConfig, {"run": {"algo": "ddpg"}}).noise == 1.0
+
+
+def test_dagger_beta_schedule_is_as_documented():
+    from dirl.learn.dagger import beta_for_round
+
+    assert [beta_for_round(0.5, 0.5, k) for k in range(4)] == [1.0, 0.5, 0.25, 0.125]
+
+
+def test_dagger_round_choice_ranks_laps_then_lap_time_then_return():
+    from dirl.learn.dagger import round_score
+
+    rounds = [{"laps": 0, "distance_m": 900.0, "lap_time_s": 0.0, "return_300": 9e4},
+              {"laps": 1, "distance_m": 1000.4, "lap_time_s": 61.0, "return_300": 5e4},
+              {"laps": 1, "distance_m": 1000.1, "lap_time_s": 60.0, "return_300": 4e4},
+              {"laps": 1, "distance_m": 1000.9, "lap_time_s": 60.0, "return_300": 4.5e4}]
+    assert max(range(4), key=lambda i: round_score(rounds[i])) == 3  # 60 s, then the higher return
+    assert max(range(2), key=lambda i: round_score(rounds[i])) == 1
+
+
+def test_dagger_labels_are_the_experts_actions_on_the_states_the_mixture_led_to():
+    """beta = 0 with a learner that steers hard left: the cars go where the learner takes them,
+    and every stored label is the expert's action for that state, not the executed one (checked
+    against a twin env driven with the same executed actions); beta 0.5 mixes about half."""
+    from dirl.learn.data import collect, collect_env
+
+    def env():
+        return collect_env("dirl-speedway", 2, 0, "eq7", 0.0, 0.7, (32, 32))
+    left = lambda images: np.tile(np.array([[1.0, 1.0, 0.0]], np.float32), (len(images), 1))  # noqa: E731
+    twin = env()
+    images, labels, _, stats = collect(env(), 120, 0.0, left, np.random.default_rng(0))
+    assert stats["expert_share"] == 0.0
+    obs, _ = twin.observe()
+    for t in range(60):
+        np.testing.assert_array_equal(labels[2 * t:2 * t + 2], twin.expert_actions())
+        np.testing.assert_array_equal(images[2 * t:2 * t + 2], obs["image"])
+        obs, *_ = twin.step(left(obs["image"]))
+    assert np.abs(labels[-10:, 0] - 1.0).max() > 0.5  # the expert would not have steered hard left
+    _, _, _, stats = collect(env(), 400, 0.5, left, np.random.default_rng(0))
+    assert 0.4 < stats["expert_share"] < 0.6
+
+
+def test_affordance_targets_are_the_scaled_clipped_sensors():
+    from dirl.learn.data import AFFORDANCES, affordance_targets
+
+    s = np.array([[120.0, 0.1, -0.5, 30.0, 5000.0], [20.0, -4.0, 3.0, 400.0, 1000.0]], np.float32)
+    t = affordance_targets(s, ["speedX", "angle", "trackPos", "d1", "rpm"])
+    col = {k: i for i, k in enumerate(AFFORDANCES)}
+    assert t[0, col["speedX"]] == pytest.approx(1.2) and t[0, col["d1"]] == pytest.approx(0.6)
+    assert t[1, col["d1"]] == pytest.approx(2.0) and t[1, col["trackPos"]] == pytest.approx(2.0)
+    assert t[1, col["angle"]] == pytest.approx(-np.pi)
+
+
+def test_the_affordance_head_learns_beside_the_actions_and_round_trips(tmp_path):
+    from dirl.learn.dagger import train
+    from dirl.learn.split import load_il_checkpoint, save_il_checkpoint
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    level = rng.uniform(0, 1, 256).astype(np.float32)
+    images = (rng.uniform(0, 60, (256, 3, 64, 64)) + level[:, None, None, None] * 190).astype(np.uint8)
+    targets = np.zeros((256, 4), np.float32)
+    targets[:, 0] = level
+    actions = rng.uniform(0, 1, (256, 3)).astype(np.float32)
+    net, x = ILNet(NetConfig(affordances=4)), torch.from_numpy(images)
+
+    def aff_mse():
+        with torch.no_grad():
+            return float(((net.affordance(net.perception(x)) - torch.from_numpy(targets)) ** 2).mean())
+    before = aff_mse()
+    train(net, images, actions, 12, 0, 64, 1e-3, CPU, rng, targets, 1.0)
+    assert aff_mse() < 0.3 * before
+    with pytest.raises(ValueError, match="affordance targets must be"):
+        train(net, images, actions, 1, 0, 64, 1e-3, CPU, rng, targets[:10], 1.0)
+    save_il_checkpoint(tmp_path / "il.pt", net, {}, [])
+    loaded, ck = load_il_checkpoint(tmp_path / "il.pt")
+    with torch.no_grad():
+        assert torch.equal(loaded.affordance(loaded.perception(x[:8])), net.affordance(net.perception(x[:8])))
+    del ck["affordance"]
+    save_checkpoint(tmp_path / "broken.pt", ck)
+    with pytest.raises(ValueError, match="no weights for it"):
+        load_il_checkpoint(tmp_path / "broken.pt")
+
+
+def test_the_split_through_il_pt_gives_the_dirl_learner_the_il_policy_bit_for_bit(tmp_path):
+    """il.pt -> the IL loader -> the DIRL learner's frozen encoder and actor: its actions on
+    images equal the trained IL net's, exactly; a random actor's do not."""
+    from dirl.learn.dagger import train
+    from dirl.learn.rl.learner import Learner
+    from dirl.learn.split import load_il_checkpoint, save_il_checkpoint
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    net = ILNet()
+    images = rng.integers(0, 255, (64, 3, 64, 64), dtype=np.uint8)
+    train(net, images, rng.uniform(0, 1, (64, 3)).astype(np.float32), 2, 0, 32, 1e-3, CPU, rng)
+    save_il_checkpoint(tmp_path / "il.pt", net, {}, [])
+    loaded, _ = load_il_checkpoint(tmp_path / "il.pt")
+    x = rng.integers(0, 255, (7, 3, 64, 64), dtype=np.uint8)
+    with torch.no_grad():
+        want = net(torch.from_numpy(x)).numpy()
+    for sensors in (False, True):
+        cfg = from_dict(TrainConfig, {"rl": {"critic_sensors": sensors}})
+        learner = Learner(cfg, loaded, CPU)
+        np.testing.assert_array_equal(learner.act(learner.encode(x)), want)
+        np.testing.assert_array_equal(learner.policy()({"image": x}, None), want)
+        np.testing.assert_array_equal(learner.actor_copy().act(learner.encode(x)), want)
+    rand = Learner(from_dict(TrainConfig, {"run": {"algo": "ddpg-features"}}), loaded, CPU)
+    assert not np.allclose(rand.act(rand.encode(x)), want, atol=1e-3)
+
+
+def test_an_asymmetric_critic_sees_the_sensors_and_the_actor_does_not():
+    from dirl.learn.rl.learner import CRITIC_SENSORS, Learner
+
+    torch.manual_seed(0)
+    learner = Learner(from_dict(TrainConfig, {"rl": {"critic_sensors": True}}), ILNet(), CPU)
+    images = torch.randint(0, 255, (4, 3, 64, 64), dtype=torch.uint8).numpy()
+    sensors = np.random.default_rng(0).standard_normal((4, len(dirl.SENSOR_NAMES))).astype(np.float32) * 50
+    stored = learner.encode(images, sensors)
+    assert stored.shape == (4, 50 + len(CRITIC_SENSORS))
+    i = 50 + list(CRITIC_SENSORS).index("speedX")
+    np.testing.assert_allclose(stored[:, i], sensors[:, dirl.SENSOR_NAMES.index("speedX")] * 0.01, rtol=1e-6)
+    other = stored.copy()
+    other[:, 50:] = 0.0
+    np.testing.assert_array_equal(learner.act(stored), learner.act(other))
+    a = torch.zeros(1, 4, 3)
+    q = learner.agent.critic
+    assert not torch.allclose(q(torch.from_numpy(stored)[None], a), q(torch.from_numpy(other)[None], a))
+
+
+def test_the_collectors_copy_of_the_actor_follows_the_learner_after_each_update():
+    from dirl.learn.rl.learner import Learner
+
+    learner = Learner(from_dict(TrainConfig, {"run": {"algo": "ddpg-features"}, "rl": {"batch_size": 8}}), ILNet(), CPU)
+    copy_ = learner.actor_copy()
+    stored = np.random.default_rng(0).standard_normal((8, 50)).astype(np.float32)
+    ring = dirl.ReplayRing(64, learner.obs_shape, np.float32, seed=0)
+    ring.add_batch(stored, np.random.default_rng(1).random((8, 3), dtype=np.float32), np.ones(8, np.float32) * 50,
+                   np.zeros(8, bool), np.zeros(8, bool), stored)
+    before = copy_.act(stored)
+    for _ in range(5):
+        learner.update(ring, train_actor=True)
+    assert not np.array_equal(learner.act(stored), before)
+    np.testing.assert_array_equal(copy_.act(stored), learner.act(stored))
+
+
+def test_checkpoints_round_trip_and_detect_corruption(tmp_path):
+    net = ILNet()
+    p = tmp_path / "ck.pt"
+    save_checkpoint(p, {"perception": net.perception.state_dict(), "n": 3})
+    assert load_checkpoint(p)["n"] == 3
+    p.write_bytes(p.read_bytes()[:100])
+    with pytest.raises(CorruptFileError, match="checksum"):
+        load_checkpoint(p)
+
+
+class Evil:
+    def __reduce__(self):
+        return (exec, ("import pathlib; pathlib.Path('PWNED').write_text('x')",))
+
+
+def test_a_crafted_pickle_in_a_checkpoint_or_dataset_is_refused(tmp_path, monkeypatch):
+    from dirl.learn.storage import save_checked
+
+    monkeypatch.chdir(tmp_path)
+    buf = io.BytesIO()
+    torch.save({"payload": Evil()}, buf)
+    save_checked(tmp_path / "evil.pt", buf.getvalue())  # a valid checksum: the attacker wrote both
+    with pytest.raises(CorruptFileError, match="refused"):
+        load_checkpoint(tmp_path / "evil.pt")
+    buf = io.BytesIO()
+    np.savez(buf, images=np.array([Evil()], dtype=object), __meta__=np.frombuffer(b"{}", np.uint8))
+    save_checked(tmp_path / "e.npz", buf.getvalue())
+    with pytest.raises(CorruptFileError):
+        load_dataset(tmp_path / "e.npz")
+    assert not (tmp_path / "PWNED").exists()
+    p = save_dataset(tmp_path / "d.npz", {"a": np.arange(3)}, {"track": "t"})
+    arrays, meta = load_dataset(p)
+    assert arrays["a"].tolist() == [0, 1, 2] and meta == {"track": "t"}
+
+
+def test_a_corrupt_newest_checkpoint_generation_falls_back_to_the_previous_one(tmp_path):
+    from dirl.learn.storage import load_generation, save_generation
+
+    def writer(payload):
+        return lambda p: open(p, "wb").write(payload)
+    logs = []
+    assert load_generation(tmp_path, logs.append) is None
+    save_generation(tmp_path, {"env_steps": 100}, writer(b"ring at 100"))
+    save_generation(tmp_path, {"env_steps": 200}, writer(b"ring at 200"))
+    (tmp_path / "replay.bin").write_bytes(b"ring at 2")
+    ck, rb = load_generation(tmp_path, logs.append)
+    assert (ck["env_steps"], rb.read_bytes()) == (100, b"ring at 100") and "digest" in logs[-1]
+    save_generation(tmp_path, {"env_steps": 300}, writer(b"ring at 300"))
+    (tmp_path / "latest.pt").write_bytes(b"\x80\x04garbage")
+    assert load_generation(tmp_path, logs.append)[0]["env_steps"] == 100 or "checksum" in logs[-1]
+    (tmp_path / "replay.previous.bin").write_bytes(b"")
+    (tmp_path / "replay.bin").write_bytes(b"")
+    with pytest.raises(CorruptFileError, match="no checkpoint generation"):
+        load_generation(tmp_path, logs.append)
+
+
+def test_pick_device_and_flush_denormals():
+    from dirl.learn.nets import flush_denormals
+
+    assert pick_device("cpu").type == "cpu" and pick_device("auto").type in ("cpu", "cuda")
+    with pytest.raises(ValueError):
+        pick_device("tpu9")
+    assert (torch.tensor([1e-39]) * 1.0).item() != 0.0
+    try:
+        flush_denormals()
+        assert (torch.tensor([1e-39]) * 1.0).item() == 0.0
+    finally:
+        torch.set_flush_denormal(False)
+
+
+def test_eq7_zones_split_at_the_simulators_reward_constants():
+    from dirl.learn.evaluate import ZONE_NAMES, eq7_zones
+
+    assert dirl.REWARD_PARAMS["d_curve"] == 10.0 and dirl.REWARD_PARAMS["d_approach"] == 50.0
+    zones = eq7_zones(np.array([0.0, 10.0, 10.01, 50.0, 50.01, 200.0]))
+    assert tuple(zones) == ZONE_NAMES
+    assert zones["curve"].tolist() == [True, True, False, False, False, False]
+    assert zones["approach"].tolist() == [False, False, True, True, False, False]
+
+
+def test_paired_differences_and_their_bootstrap_interval():
+    from dirl.learn.evaluate import paired_difference
+
+    rng = np.random.default_rng(0)
+    base = rng.normal(100, 30, 64)
+    better = paired_difference(base + 5 + rng.normal(0, 1, 64), base)
+    assert better["mean"] == pytest.approx(5, abs=0.5) and better["ci95"][0] > 3 and better["n"] == 64
+    same = paired_difference(base + rng.normal(0, 1, 64), base)
+    assert same["ci95"][0] < 0 < same["ci95"][1]
+
+
+def test_the_experiments_verdicts_on_made_up_results():
+    """The claims' yes/no from results: a ratio of 1.3 holds, 1.29 does not, an IL return <= 0
+    never makes it hold; DIRL's episodes to a first lap against half the baselines'."""
+    from dirl.learn.experiments import _ratios, paper_claims
+
+    tracks = ["a", "b"]
+    ok = {"a": {"il": 100.0, "dirl": 130.0}, "b": {"il": 50.0, "dirl": 70.0}}
+    low = {"a": {"il": 100.0, "dirl": 129.0}, "b": {"il": 50.0, "dirl": 70.0}}
+    neg = {"a": {"il": -10.0, "dirl": 130.0}, "b": {"il": 50.0, "dirl": 70.0}}
+    assert _ratios(ok, tracks) == [("a", 1.3), ("b", 1.4)]
+    assert np.isnan(_ratios(neg, tracks)[0][1])
+
+    def claim(r300, lap_eps):
+        return {c["claim"][:25]: c["holds"] for c in paper_claims({}, tracks, lap_eps, r300, r300)}
+    laps = {(t, a): [e] for t in tracks for a, e in (("dirl", 2), ("ddpg", 10), ("amddpg", 5))}
+    got = claim(ok, laps)
+    assert got["DIRL's return over 300 st"] == "yes" and got["DIRL needs about half the"] == "yes"
+    assert claim(low, laps)["DIRL's return over 300 st"] == "no"
+    assert claim(neg, laps)["DIRL's return over 300 st"] == "no"
+    slow = dict(laps) | {("a", "amddpg"): [3]}  # DIRL 2 against 3: not half
+    assert claim(ok, slow)["DIRL needs about half the"] == "no"
+    never = dict(laps) | {("b", "dirl"): [None]}
+    assert claim(ok, never)["DIRL needs about half the"] == "no"
