@@ -10,6 +10,11 @@ from pathlib import Path
 
 import pytest
 
+# PyTorch's OpenMP threads spin while they wait; `import dirl` turns that off, but only when it
+# comes before torch's import, which a test module may not ensure. Spinning threads beside
+# another process on 2 cores made one small DDPG update take 75-190 ms instead of 14.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 ROOT = Path(__file__).resolve().parent.parent
 SHARED_TRACKS = {  # name: length in m as TORCS builds it (../shared/tracks/README.md)
     "g-track-1": 2057.56,

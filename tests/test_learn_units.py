@@ -507,17 +507,21 @@ def test_a_corrupt_newest_checkpoint_generation_falls_back_to_the_previous_one(t
     def writer(payload):
         return lambda p: open(p, "wb").write(payload)
     logs = []
-    assert load_generation(tmp_path, logs.append) is None
+    assert load_generation(tmp_path, logs.append) is None  # nothing saved yet: a fresh start
     save_generation(tmp_path, {"env_steps": 100}, writer(b"ring at 100"))
     save_generation(tmp_path, {"env_steps": 200}, writer(b"ring at 200"))
-    (tmp_path / "replay.bin").write_bytes(b"ring at 2")
+    ck, rb = load_generation(tmp_path, logs.append)
+    assert (ck["env_steps"], rb.read_bytes()) == (200, b"ring at 200") and not logs
+    (tmp_path / "replay.bin").write_bytes(b"ring at 2")  # torn: generation 100
     ck, rb = load_generation(tmp_path, logs.append)
     assert (ck["env_steps"], rb.read_bytes()) == (100, b"ring at 100") and "digest" in logs[-1]
-    save_generation(tmp_path, {"env_steps": 300}, writer(b"ring at 300"))
+    save_generation(tmp_path, {"env_steps": 300}, writer(b"ring at 300"))  # keeps the good previous
+    assert load_generation(tmp_path, logs.append)[0]["env_steps"] == 300
+    save_generation(tmp_path, {"env_steps": 400}, writer(b"ring at 400"))
     (tmp_path / "latest.pt").write_bytes(b"\x80\x04garbage")
-    assert load_generation(tmp_path, logs.append)[0]["env_steps"] == 100 or "checksum" in logs[-1]
+    ck, rb = load_generation(tmp_path, logs.append)
+    assert (ck["env_steps"], rb.read_bytes()) == (300, b"ring at 300") and "checksum" in logs[-1]
     (tmp_path / "replay.previous.bin").write_bytes(b"")
-    (tmp_path / "replay.bin").write_bytes(b"")
     with pytest.raises(CorruptFileError, match="no checkpoint generation"):
         load_generation(tmp_path, logs.append)
 

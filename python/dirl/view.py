@@ -28,18 +28,20 @@ import dirl
 
 def record(track: str, steps: int, every: int, size: int, seed: int = 0, appearance_seed: int | None = None,
            visual_randomization: float | None = None):
-    env = dirl.VecEnv(track, num_envs=1, seed=seed, image_size=(size, size), max_steps=steps + 1,
-                      appearance_seed=appearance_seed, visual_randomization=visual_randomization)
-    obs, _ = env.reset(seed=seed)
-    frames, path = [], []
-    for i in range(steps):
-        obs, _, term, trunc, info = env.step(env.expert_actions())
-        path.append(env.car_poses()[0, :2].copy())
-        if i % every == 0:
+    """The expert's lap from the start line (`dirl.learn.evaluate.rollout`, which needs no
+    torch): every `every`-th camera frame, the driven path and the track."""
+    from dirl.learn.evaluate import rollout
+    from dirl.learn.yardstick import expert
+
+    frames = []
+
+    def keep(t, obs, env):
+        if (t - 1) % every == 0:
             frames.append(obs["image"][0].transpose(1, 2, 0).copy())
-        if term[0] or info["lap"][0] >= 1:
-            break
-    return frames, np.array(path), env.track
+    drives = rollout(track, expert, steps=steps, laps=1, horizons=(), image_size=(size, size), on_step=keep,
+                     env_options={"appearance_seed": appearance_seed, "visual_randomization": visual_randomization,
+                                  "seed": seed})
+    return frames, drives.trajectories[0][:, :2], dirl.load_track(track)
 
 
 def save_gif(frames, path: Path, scale: int, fps: int) -> None:

@@ -129,16 +129,19 @@ def zone_stats(traj: np.ndarray) -> dict:
 def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7", steps: int = 6000,
             action_repeat: int = 1, laps: int | None = 1, horizons: tuple[int, ...] = (300, LONG_HORIZON),
             image: bool = True, image_size=(64, 64), expert_speed: float = 1.0, record: bool = True,
-            on_step: Callable[[int, dict, "dirl.VecEnv"], None] | None = None) -> Drives:
+            on_step: Callable[[int, dict, "dirl.VecEnv"], None] | None = None, env_options: dict | None = None) -> Drives:
     """Drives `starts.count` cars with `act` (see the module doc). A car stops at its first
     failure, after `steps` actions, or (`laps` not None) once it has `laps` laps and has driven
-    max(`horizons`) actions. `on_step(t, obs, env)` is called after every step (t from 1)."""
+    max(`horizons`) actions. `on_step(t, obs, env)` is called after every step (t from 1);
+    `env_options`: more `VecEnv` arguments (a look: `appearance_seed`, `visual_randomization`;
+    `seed`, for the start line's env, default 0)."""
     starts = starts or Starts.line()
     n = starts.count
-    seed = 0 if starts.seed is None else starts.seed
+    opts = dict(env_options or {})
+    seed = opts.pop("seed", 0) if starts.seed is None else starts.seed
     env = dirl.VecEnv(track, num_envs=n, seed=seed, reward=reward, max_steps=(steps + 1) * action_repeat,
                       image=image, image_size=tuple(image_size), action_repeat=action_repeat,
-                      random_start=starts.seed is not None, perturb=0.0, expert_speed=expert_speed)
+                      random_start=starts.seed is not None, perturb=0.0, expert_speed=expert_speed, **opts)
     obs, _ = env.reset(seed=seed)
     names = env.sensor_names
     cols = [names.index(k) for k in ("speedX", "trackPos", "d1")]
