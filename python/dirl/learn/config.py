@@ -126,9 +126,9 @@ class RLConfig:
     """Cars collecting experience in parallel."""
     batch_size: int = 512
     """Transitions per gradient update."""
-    updates_per_step: float = 0.03125
+    updates_per_step: float = 0.0625
     """Gradient updates per environment step: the replay ratio (samples per env step) is
-    batch_size x this, 16 by default (docs/benchmarks.md has the measurements)."""
+    batch_size x this, 32 by default (docs/benchmarks.md has the measurements)."""
     buffer_size: int = 100_000
     """Transitions the replay ring holds."""
     warmup_steps: int = 500
@@ -136,8 +136,10 @@ class RLConfig:
     critic_warmup: int = 4000
     """Environment steps after warmup_steps in which only the critic learns (0: none)."""
     gamma: float = 0.99
-    tau: float = 0.005
-    """Soft target update rate."""
+    tau: float = 0.08
+    """Soft target update rate, per update. With updates_per_step u the targets follow the
+    online nets over about 1 / (tau u) env steps: 200 by default, as the literature's 0.005
+    with one update an env step."""
     actor_lr: float = 1e-4
     critic_lr: float = 1e-3
     encoder_lr: float = 0.0
@@ -248,6 +250,7 @@ class TrainConfig:
 
 QUICK = {"il": {"labels": 256, "dagger_rounds": 1, "epochs": 2},
          "rl": {"steps": 600, "critic_warmup": 100, "warmup_steps": 100, "buffer_size": 5000, "max_episode_steps": 100,
+                "batch_size": 64,
                 "num_envs": 4},
          "eval": {"steps": 300, "every": 300, "starts": 2}}
 """`--quick`: the same code on tiny budgets (smoke tests; a run takes about a minute)."""
