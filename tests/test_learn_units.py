@@ -362,6 +362,27 @@ def test_dagger_labels_are_the_experts_actions_on_the_states_the_mixture_led_to(
     assert 0.4 < stats["expert_share"] < 0.6
 
 
+def test_dagger_rounds_accumulate_and_the_kept_net_is_the_round_the_rule_picks(tmp_path):
+    from dirl.learn.dagger import round_score, run_dagger
+    from dirl.learn.evaluate import start_line_drive
+
+    cfg = from_dict(TrainConfig, {"run": {"image_size": [32, 32]}, "eval": {"steps": 60},
+                                  "il": {"labels": 24, "dagger_rounds": 2, "epochs": 1, "num_envs": 2}})
+    res = run_dagger(cfg, tmp_path)
+    rows = res["rounds"]
+    assert len(res["actions"]) == 72 and [r["labels"] for r in rows] == [24, 48, 72]
+    assert [r["beta"] for r in rows] == [1.0, 0.5, 0.25] and rows[0]["expert_share"] == 1.0
+    scores = [round_score({k[5:]: v for k, v in r.items() if k.startswith("eval_")}) for r in rows]
+    assert res["selected_round"] == max(range(3), key=lambda k: scores[k])
+    assert [r["selected"] for r in rows].count(True) == 1
+    from dirl.learn.evaluate import net_policy
+
+    again = start_line_drive(net_policy(res["net"]), "dirl-speedway", steps=60, image_size=(32, 32), horizons=(300,))
+    kept = rows[res["selected_round"]]
+    assert again["distance_m"] == kept["eval_distance_m"] and again["return_300"] == kept["eval_return_300"]
+    assert (tmp_path / "il.pt").is_file() and (tmp_path / "dataset.npz").is_file()
+
+
 def test_affordance_targets_are_the_scaled_clipped_sensors():
     from dirl.learn.data import AFFORDANCES, affordance_targets
 
