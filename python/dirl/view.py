@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> None:
     made_mp4 = save_mp4(frames, mp4, a.scale, fps)
     grid = Path(a.grid or out.with_name(out.stem + "_grid.png"))
     save_grid(frames, grid)
-    from dirl.report import plot_trajectories
+    from dirl.learn.report import plot_trajectories
 
     overhead = Path(a.overhead or out.with_name(out.stem + "_map.png"))
     plot_trajectories(track, {"expert": path}, overhead)
