@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+import types
 import typing
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
@@ -292,7 +293,7 @@ def _coerce(v, typ, key: str):
         if inner is None and len(v) != len(args):
             raise ValueError(f"{key}: expected {len(args)} values, got {len(v)}")
         return tuple(_coerce(x, inner or args[i], key) for i, x in enumerate(v))
-    if origin is typing.Union or str(origin) == "<class 'types.UnionType'>":
+    if origin in (typing.Union, types.UnionType):
         if v is None and type(None) in args:
             return None
         return _coerce(v, next(a for a in args if a is not type(None)), key)

@@ -108,12 +108,6 @@ class Drives:
             out["trajectory"] = traj
         return out
 
-    def summary(self) -> dict:
-        """Means over the cars, and counts of failures and laps."""
-        return {"starts": len(self.failure), "failures": int(self.failed.sum()), "lapped": int((self.laps >= 1).sum()),
-                **{f"return_{h}": float(r.mean()) for h, r in self.returns.items()},
-                "distance_m": float(self.distance_m.mean())}
-
 
 def zone_stats(traj: np.ndarray) -> dict:
     """Mean speed (km/h) in curves and on straights and mean |trackPos| in curves, from

@@ -46,7 +46,6 @@ class RLState:
     updates: int = 0
     tests: list = field(default_factory=list)
     logs: list = field(default_factory=list)
-    rng_state: dict | None = None
 
 
 def make_state(cfg: TrainConfig, il_net: ILNet | None, resume: dict | None = None) -> RLState:

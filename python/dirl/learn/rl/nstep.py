@@ -39,6 +39,3 @@ class NStepAccumulator:
             return None
         o, a, r, te, tr, nx = zip(*out, strict=True)
         return (np.stack(o), np.stack(a), np.array(r, np.float32), np.array(te), np.array(tr), np.stack(nx))
-
-    def state(self) -> list[list[tuple]]:
-        return [list(p) for p in self.pending]
