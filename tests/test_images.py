@@ -82,8 +82,8 @@ def test_view_tool_shows_a_track_file_with_randomisation_off_or_on(tmp_path, sha
     from dirl import view
 
     path = str(shared_track("dirt-1"))
-    fixed, _, _ = view.record(path, steps=20, every=10, size=64)
-    seeded, _, _ = view.record(path, steps=20, every=10, size=64, appearance_seed=5)
+    fixed, *_ = view.record(path, steps=20, every=10, size=64)
+    seeded, *_ = view.record(path, steps=20, every=10, size=64, appearance_seed=5)
     r, g, b = fixed[0][54:60, 24:40].reshape(-1, 3).astype(int).mean(0)
     assert r > g + 15 and g > b + 15, f"dirt-1's road is not dirt brown: {(r, g, b)}"
     assert np.abs(fixed[0].astype(int) - seeded[0]).mean() > 3
@@ -164,8 +164,8 @@ def test_visual_randomization_bad_values():
 def test_view_tool_with_visual_randomization(tmp_path):
     from dirl import view
 
-    fixed, _, _ = view.record("dirl-technical", steps=20, every=10, size=64)
-    rand, _, _ = view.record("dirl-technical", steps=20, every=10, size=64, visual_randomization=1.0)
+    fixed, *_ = view.record("dirl-technical", steps=20, every=10, size=64)
+    rand, *_ = view.record("dirl-technical", steps=20, every=10, size=64, visual_randomization=1.0)
     assert np.abs(fixed[0].astype(int) - rand[0]).mean() > 2
     out = tmp_path / "vr.gif"
     view.main(["--track", "dirl-technical", "--visual-randomization", "--out", str(out), "--steps", "20", "--every", "10"])

@@ -136,6 +136,76 @@ def test_drives_from_many_starts_share_their_starts_and_stop_counting_at_a_failu
         Starts.random(0, 0)
 
 
+def test_starts_are_the_start_line_seeded_points_and_fixed_fractions_of_the_lap():
+    length = dirl.load_track("dirl-speedway").length
+    st = Starts(True, 3, 5, (0.25, 0.5))
+    pos = st.positions(length)
+    assert st.n == 6 and pos[0] == 0.0 and pos[4:].tolist() == [0.25 * length, 0.5 * length]
+    np.testing.assert_array_equal(pos, Starts(True, 3, 5, (0.25, 0.5)).positions(length))
+    assert not np.allclose(pos[1:4], Starts(True, 3, 6).positions(length)[1:4]) and (0 <= pos[1:4]).all()
+    assert (pos[1:4] < length).all()
+    assert Starts(False, 2, 1, copies=3).positions(length).tolist() == Starts.random(2, 1).positions(length).tolist() * 3
+    for bad in (dict(count=2), dict(points=(1.0,)), dict(start_line=False)):
+        with pytest.raises(ValueError):
+            Starts(**bad)
+
+
+def test_a_rollout_from_the_start_line_is_the_envs_own_start_line_drive():
+    """rollout places its cars (`VecEnv.place`); at distance 0 that is the reset's start line."""
+    env = dirl.VecEnv("dirl-speedway", num_envs=1, seed=0, image=False)
+    obs, _ = env.reset(seed=0)
+    total = 0.0
+    for _ in range(150):
+        obs, r, *_ = env.step(hold_axis(obs, env))
+        total += float(r[0])
+    d = rollout("dirl-speedway", hold_axis, Starts.line(), steps=150, laps=None, horizons=(150,), image=False)
+    assert d.returns[150][0] == pytest.approx(total, rel=1e-9) and d.distance_m[0] > 20
+
+
+def test_each_car_of_a_rollout_stops_at_its_own_step_cap():
+    d = rollout("dirl-speedway", hold_axis, Starts(True, 2, 0), steps=np.array([30, 10, 20]), laps=None,
+                horizons=(30,), image=False)
+    assert d.steps.tolist() == [30, 10, 20] and not d.failed.any()
+    assert [len(t) for t in d.trajectories] == [30, 10, 20]
+    with pytest.raises(ValueError, match="steps"):
+        rollout("dirl-speedway", hold_axis, Starts.line(), steps=0)
+
+
+def test_the_protocol_drives_the_test_starts_and_laps_from_the_line_and_the_points():
+    """The expert laps dirl-speedway from the start line and from every lap point and never
+    fails from the test starts; a policy that steers left fails from all of them; the paired
+    difference and the headroom are computed on the same starts."""
+    from dirl.learn.evaluate import compare, evaluate_policy, headroom_captured
+    from dirl.learn.yardstick import expert
+
+    kw = dict(starts=6, seconds=8.0, image=False)
+    good = evaluate_policy(expert, "dirl-speedway", "expert", **kw)
+    bad = evaluate_policy(hard_left, "dirl-speedway", "left", **kw)
+    half = evaluate_policy(lambda o, e: hold_axis(o, e, 0.5), "dirl-speedway", "half", **kw)
+    g, b = good.summary(), bad.summary()
+    assert good.horizon == 400 and g["test_starts"] == 6 and g["test_failures"] == 0
+    assert g["start_line_lap"] and g["lap_points_lapped"] == 4 and g["lap_time_s"] > 10
+    assert b["test_failures"] == 6 and not b["start_line_lap"] and b["lap_points_lapped"] == 0
+    assert np.isfinite(b["distance_before_failure_m"]) and b["distance_before_failure_m"] < 100
+    np.testing.assert_array_equal(good.test.start_m, bad.test.start_m)
+    rows = {r["policy"]: r for r in compare({"left": bad, "half": half, "expert": good}, "left", "expert")}
+    assert "vs" not in rows["left"] and rows["expert"]["paired_mean"] == pytest.approx(g["test_return"] - b["test_return"])
+    assert rows["half"]["headroom_captured"] == pytest.approx(
+        (rows["half"]["test_return"] - b["test_return"]) / (g["test_return"] - b["test_return"]))
+    assert headroom_captured(5.0, 3.0, 3.0) != headroom_captured(5.0, 3.0, 3.0)  # NaN: no gap to capture
+    assert headroom_captured(4.0, 2.0, 6.0) == 0.5
+
+
+def test_the_reference_search_ranks_its_family_on_the_selection_starts():
+    from dirl.learn.yardstick import candidates, search_reference
+
+    best, rows = search_reference("dirl-speedway", "eq7", starts=3, seconds=6.0)
+    assert len(rows) == len(candidates()) == 18
+    top = max(rows, key=lambda r: (-r["selection_failures"], r["selection_return"]))
+    assert best == {k: top[k] for k in ("expert_speed", "curve_speed", "decel")}
+    assert len({r["selection_return"] for r in rows}) > 9  # the drivers differ
+
+
 def test_a_lap_stops_a_car_at_its_horizon_and_the_figures_are_the_drives():
     """The expert laps dirl-speedway: its drive stops once it has a lap and 300 actions, with
     a lap time, no failure and its first-300 return equal to a 300-action drive's."""
@@ -174,22 +244,40 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     r = run_cli(["dirl.train", "--quick", "--run.out", str(tmp_path), "--run.no-progress"])
     assert r.returncode == 0, r.stderr[-3000:]
     (run,) = list(tmp_path.iterdir())
-    for f in ("config.toml", "report.md", "summary.json", "learning_curve.png", "return_300.png",
-              "trajectories.png", "speed_map.png", "il/il.pt", "il/dataset.npz", "il/dagger.csv",
+    for f in ("config.toml", "report.md", "summary.json", "learning_curve.png", "test_starts_map.png",
+              "camera_dirl.gif", "test_trajectories.npz", "il/il.pt", "il/dataset.npz", "il/dagger.csv",
               "rl/latest.pt", "rl/best.pt", "rl/replay.bin", "rl/episodes.csv", "rl/tests.csv"):
         assert (run / f).is_file(), f
     summary = _summary(run)
     rows = {r["policy"]: r for r in summary["evaluation"]}
-    assert set(rows) == {"il", "dirl", "dirl-best"}
+    assert set(rows) == {"il", "dirl", "dirl-best", "reference"} and summary["baseline"]["dirl-speedway"] == "il"
     assert summary["rl"]["env_steps"] >= 600 and summary["rl"]["updates"] > 0
     tests = summary["rl"]["tests"]
     assert [t["env_steps"] for t in tests][:1] == [0] and len(tests) >= 3
     # The split, end to end: before any update DIRL's policy is the IL policy, so its first
-    # test drive is the IL policy's test drive, figure for figure.
-    il = json.loads((run / "eval.json").read_text())[f"{summary['config']['run']['track']}|il"]
-    for k in ("distance_m", "return_300", "steps", "failure", "lap_time_s"):
-        assert tests[0][k] == il[k], k
-    assert len(il["returns_300_starts"]) == 2 and np.mean(il["returns_300_starts"]) == pytest.approx(il["return_300_starts"])
+    # test drive is the IL policy's drive from the same line and selection starts, figure for figure.
+    from dirl.learn.evaluate import evaluate_policy, net_policy, training_test
+    from dirl.learn.split import load_il_checkpoint
+
+    il_net, _ = load_il_checkpoint(run / "il" / "il.pt")
+    again = training_test(net_policy(il_net), "dirl-speedway", starts=2, seconds=2.0, line_steps=300)
+    for k in ("distance_m", "return_300", "steps", "failure", "selection_return", "selection_failures"):
+        assert tests[0][k] == again[k], k
+    # The final evaluation: every policy from the same test starts; the figures are the drives'.
+    ev = json.loads((run / "eval.json").read_text())
+    il = ev["dirl-speedway|il"]
+    assert len(il["test_returns"]) == 2 and np.mean(il["test_returns"]) == pytest.approx(il["test_return"])
+    assert il["test_returns"] == evaluate_policy(net_policy(il_net), "dirl-speedway", starts=2, seconds=2.0).returns.tolist()
+    d = ev["dirl-speedway|dirl"]
+    assert rows["dirl"]["paired_mean"] == pytest.approx(np.mean(np.subtract(d["test_returns"], il["test_returns"])))
+    # dirl.view drives the run's policies: the IL policy from the start line as its test drive did.
+    from dirl import view
+
+    view.main(["--run", str(run), "--policy", "il", "--out", str(tmp_path / "view" / "il.gif"), "--steps", "300"])
+    view.main(["--run", str(run), "--policy", "dirl-best", "--out", str(tmp_path / "view" / "best.gif"), "--steps", "40"])
+    assert (tmp_path / "view" / "il_map.png").is_file() and (tmp_path / "view" / "best_grid.png").is_file()
+    _, path, _, row = view.record("dirl-speedway", 300, 5, (64, 64), act=net_policy(il_net))
+    assert row["distance_m"] == tests[0]["distance_m"] and len(path) == tests[0]["steps"]
     # The saved config rebuilds the run: the same tree, and a learner with latest.pt's weights.
     from dirl.learn.config import load_file, with_quick
     from dirl.learn.pipeline import load_run
@@ -298,55 +386,63 @@ def test_ctrl_c_writes_a_checkpoint_and_exits_cleanly(tmp_path):
     assert (runs[0] / "rl" / "latest.pt").is_file()
 
 
-def test_experiments_paper_quick_writes_every_plot_and_table(tmp_path, shared_track):
+def test_experiments_paper_quick_writes_every_claim_table_and_figure(tmp_path, shared_track):
     g1 = shared_track("g-track-1")
-    r = run_cli(["dirl.experiments", "paper", "--quick", "--out", str(tmp_path), "--no-progress",
+    r = run_cli(["dirl.experiments", "paper", "--quick", "--seeds", "1", "--out", str(tmp_path), "--no-progress",
                  "--tracks", f"{g1},dirl-technical,dirl-spirals"], timeout=1800)
     assert r.returncode == 0, r.stderr[-3000:]
     md = (tmp_path / "experiment.md").read_text()
-    for claim in ("30-60 %", "half the training episodes", "completes every map", "smoother"):
+    for claim in ("DIRL beats IL from the test starts", "fewer than half the training episodes",
+                  "laps every track from the start line", "more carefully in curves"):
         assert claim in md
-    assert md.count("the eq7 plan with IL's steering: ") == 3 and md.count("from random starts: ") == 3
-    for png in ("learning_curves_g-track-1.png", "learning_curves_dirl-technical.png", "il_vs_dirl_return_300.png",
-                "trajectories_il_vs_dirl.png", "speed_map_dirl.png"):
-        assert (tmp_path / png).is_file(), png
-    rows = json.loads((tmp_path / "experiment.json").read_text())["rows"]
-    algos = {(r["track"], r["algorithm"]) for r in rows}
+    for f in ("learning_curves_g-track-1.png", "learning_curves_dirl-technical.png", "test_starts_g-track-1.png",
+              "camera_dirl.gif"):
+        assert (tmp_path / f).is_file(), f
+    rep = json.loads((tmp_path / "experiment.json").read_text())
+    policies = {(r["track"], r["policy"]) for r in rep["rows"]}
     for t in ("g-track-1", "dirl-technical", "dirl-spirals"):
-        for a in ("il", "ddpg", "amddpg", "dirl"):
-            assert (t, a) in algos
-    assert ("g-track-1", "dirl-eq6") in algos and ("g-track-1", "dirl (best test)") in algos
-    # Every row was driven: a test drive with a return and a distance.
-    assert all(np.isfinite(r["return (300 steps)"]) and r["test steps"] >= 1 for r in rows)
+        for a in ("il (baseline)", "reference driver", "ddpg", "ddpg-features", "amddpg", "dirl", "dirl-no-anchor",
+                  "dirl (best.pt)"):
+            assert (t, a) in policies, (t, a)
+    assert ("g-track-1", "dirl-eq6") in policies
+    assert all(np.isfinite(r["test return"]) for r in rep["rows"])
+    # Equal settings: the RL runs differ only in the algorithm, the anchor of the ablation and the reward.
+    from dirl.learn.config import load_file, to_dict
+
+    cfgs = [load_file(run / "config.toml") for run in (tmp_path / "runs").iterdir()]
+    rl = [c for c in cfgs if c.run.algo != "dagger"]
+    assert len(rl) == 3 * 5 + 1
+    norm = lambda c: {**to_dict(c.rl), "il_anchor": None}  # noqa: E731
+    assert all(norm(c) == norm(rl[0]) for c in rl) and {c.rl.il_anchor for c in rl} == {0.0, TrainConfig().rl.il_anchor}
+    assert {c.rl.noise for c in rl} == {TrainConfig().noise}
 
 
-def test_experiments_dirl_config_splits_its_settings_and_refuses_what_the_experiment_sets(tmp_path):
-    from dirl.learn.experiments import read_dirl_config
+def test_experiments_config_is_checked_and_refuses_what_the_experiment_sets(tmp_path):
+    from dirl.learn.experiments import read_experiment_config
 
-    shared, dirl_only = read_dirl_config(str(CONFIGS / "dirl-speed.toml"))
-    assert shared == {"il": {"affordances": 1.0}, "rl": {"action_repeat": 4}}
-    assert dirl_only["rl"]["critic_sensors"] and "action_repeat" not in dirl_only["rl"] and "run" not in dirl_only
-    for text, match in (('[run]\nalgo = "amddpg"\n', "sets run.algo"), ('[run]\nreward = "eq6"\n', "set by the experiment"),
-                        ("[rl]\nno_such_option = 1\n", "unknown option"), ("[rl]\naction_repeat = 0\n", "rl.action_repeat")):
+    shared = read_experiment_config(str(CONFIGS / "dirl-speed.toml"))
+    assert shared["rl"]["action_repeat"] == 4 and shared["il"] == {"affordances": 1.0}
+    for text, match in (('[run]\nreward = "eq6"\n', "set by the experiment"), ("[rl]\nno_such_option = 1\n", "unknown option"),
+                        ("[rl]\naction_repeat = 0\n", "rl.action_repeat")):
         bad = tmp_path / "bad.toml"
         bad.write_text(text)
         with pytest.raises(SystemExit, match=match):
-            read_dirl_config(str(bad))
+            read_experiment_config(str(bad))
 
 
-def test_experiments_paper_quick_with_a_dirl_config(tmp_path):
-    r = run_cli(["dirl.experiments", "paper", "--quick", "--out", str(tmp_path), "--no-progress",
-                 "--tracks", "dirl-speedway", "--algos", "dirl", "--dirl-config", str(CONFIGS / "dirl-speed.toml")],
+def test_experiments_paper_quick_with_a_config_gives_it_to_every_run(tmp_path):
+    r = run_cli(["dirl.experiments", "paper", "--quick", "--seeds", "1", "--out", str(tmp_path), "--no-progress",
+                 "--tracks", "dirl-speedway", "--algos", "dirl,amddpg", "--config", str(CONFIGS / "dirl-speed.toml")],
                 timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     md = (tmp_path / "experiment.md").read_text()
-    assert "DIRL settings from" in md and "held for 4 control steps" in md
+    assert "dirl-speed.toml" in md and "il@k4" in md
     from dirl.learn.config import load_file
 
     configs = {}
     for run in (tmp_path / "runs").iterdir():
         c = load_file(run / "config.toml")
         configs[(c.run.algo, c.run.reward)] = c
-    assert set(configs) == {("dagger", "eq7"), ("dirl", "eq7"), ("dirl", "eq6"), ("dirl", "eq6-limit50")}
-    assert all(c.rl.action_repeat == 4 and c.il.affordances == 1.0 for c in configs.values())
-    assert not configs[("dagger", "eq7")].rl.critic_sensors and configs[("dirl", "eq6")].rl.critic_sensors
+    assert set(configs) == {("dagger", "eq7"), ("dirl", "eq7"), ("dirl", "eq6"), ("amddpg", "eq7")}
+    assert all(c.rl.action_repeat == 4 and c.il.affordances == 1.0 and c.rl.critic_sensors for c in configs.values())
+    assert configs[("amddpg", "eq7")].rl.noise == configs[("dirl", "eq7")].rl.noise == 1.0

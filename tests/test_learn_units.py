@@ -329,15 +329,13 @@ def test_dagger_beta_schedule_is_as_documented():
     assert [beta_for_round(0.5, 0.5, k) for k in range(4)] == [1.0, 0.5, 0.25, 0.125]
 
 
-def test_dagger_round_choice_ranks_laps_then_lap_time_then_return():
-    from dirl.learn.dagger import round_score
+def test_checkpoints_and_rounds_rank_by_selection_failures_then_selection_return():
+    from dirl.learn.evaluate import selection_score
 
-    rounds = [{"laps": 0, "distance_m": 900.0, "lap_time_s": 0.0, "return_300": 9e4},
-              {"laps": 1, "distance_m": 1000.4, "lap_time_s": 61.0, "return_300": 5e4},
-              {"laps": 1, "distance_m": 1000.1, "lap_time_s": 60.0, "return_300": 4e4},
-              {"laps": 1, "distance_m": 1000.9, "lap_time_s": 60.0, "return_300": 4.5e4}]
-    assert max(range(4), key=lambda i: round_score(rounds[i])) == 3  # 60 s, then the higher return
-    assert max(range(2), key=lambda i: round_score(rounds[i])) == 1
+    tests = [{"selection_failures": 1, "selection_return": 9e4}, {"selection_failures": 0, "selection_return": 5e4},
+             {"selection_failures": 0, "selection_return": 6e4}, {"selection_failures": 2, "selection_return": 1e5}]
+    assert max(range(4), key=lambda i: selection_score(tests[i])) == 2
+    assert max(range(2), key=lambda i: selection_score(tests[i])) == 1
 
 
 def test_dagger_labels_are_the_experts_actions_on_the_states_the_mixture_led_to():
@@ -363,23 +361,23 @@ def test_dagger_labels_are_the_experts_actions_on_the_states_the_mixture_led_to(
 
 
 def test_dagger_rounds_accumulate_and_the_kept_net_is_the_round_the_rule_picks(tmp_path):
-    from dirl.learn.dagger import round_score, run_dagger
-    from dirl.learn.evaluate import start_line_drive
+    from dirl.learn.dagger import run_dagger
+    from dirl.learn.evaluate import selection_score, training_test
 
-    cfg = from_dict(TrainConfig, {"run": {"image_size": [32, 32]}, "eval": {"steps": 60},
+    cfg = from_dict(TrainConfig, {"run": {"image_size": [32, 32]}, "eval": {"steps": 60, "selection_starts": 3, "seconds": 1.0},
                                   "il": {"labels": 24, "dagger_rounds": 2, "epochs": 1, "num_envs": 2}})
     res = run_dagger(cfg, tmp_path)
     rows = res["rounds"]
     assert len(res["actions"]) == 72 and [r["labels"] for r in rows] == [24, 48, 72]
     assert [r["beta"] for r in rows] == [1.0, 0.5, 0.25] and rows[0]["expert_share"] == 1.0
-    scores = [round_score({k[5:]: v for k, v in r.items() if k.startswith("eval_")}) for r in rows]
+    scores = [selection_score({k[5:]: v for k, v in r.items() if k.startswith("eval_")}) for r in rows]
     assert res["selected_round"] == max(range(3), key=lambda k: scores[k])
     assert [r["selected"] for r in rows].count(True) == 1
     from dirl.learn.evaluate import net_policy
 
-    again = start_line_drive(net_policy(res["net"]), "dirl-speedway", steps=60, image_size=(32, 32), horizons=(300,))
+    again = training_test(net_policy(res["net"]), "dirl-speedway", starts=3, seconds=1.0, line_steps=60, image_size=(32, 32))
     kept = rows[res["selected_round"]]
-    assert again["distance_m"] == kept["eval_distance_m"] and again["return_300"] == kept["eval_return_300"]
+    assert again["distance_m"] == kept["eval_distance_m"] and again["selection_return"] == kept["eval_selection_return"]
     assert (tmp_path / "il.pt").is_file() and (tmp_path / "dataset.npz").is_file()
 
 
@@ -583,25 +581,23 @@ def test_paired_differences_and_their_bootstrap_interval():
 
 
 def test_the_experiments_verdicts_on_made_up_results():
-    """The claims' yes/no from results: a ratio of 1.3 holds, 1.29 does not, an IL return <= 0
-    never makes it hold; DIRL's episodes to a first lap against half the baselines'."""
-    from dirl.learn.experiments import _ratios, paper_claims
+    """The claims' yes/no from made-up comparisons: DIRL beats IL only where every track's CI
+    lies above 0, the mean headroom is >= 0.5 and DIRL fails no more often; a first lap in
+    fewer than half the baselines' episodes (or they never lap)."""
+    from dirl.learn.experiments import paper_claims
 
-    tracks = ["a", "b"]
-    ok = {"a": {"il": 100.0, "dirl": 130.0}, "b": {"il": 50.0, "dirl": 70.0}}
-    low = {"a": {"il": 100.0, "dirl": 129.0}, "b": {"il": 50.0, "dirl": 70.0}}
-    neg = {"a": {"il": -10.0, "dirl": 130.0}, "b": {"il": 50.0, "dirl": 70.0}}
-    assert _ratios(ok, tracks) == [("a", 1.3), ("b", 1.4)]
-    assert np.isnan(_ratios(neg, tracks)[0][1])
+    def row(lo=10.0, head=0.6, fails=0, il_fails=0, line=True, points=4, first=(2,)):
+        return {"seeds": [0], "paired": {"mean": lo + 5, "ci95": (lo, lo + 10), "per_seed": [lo + 5]},
+                "headroom": [head], "failures": [fails], "il_failures": [il_fails], "line_lap": [line],
+                "points": [points], "first_lap_episodes": list(first)}
 
-    def claim(r300, lap_eps):
-        return {c["claim"][:25]: c["holds"] for c in paper_claims({}, tracks, lap_eps, r300, r300)}
-    laps = {(t, a): [e] for t in tracks for a, e in (("dirl", 2), ("ddpg", 10), ("amddpg", 5))}
-    got = claim(ok, laps)
-    assert got["DIRL's return over 300 st"] == "yes" and got["DIRL needs about half the"] == "yes"
-    assert claim(low, laps)["DIRL's return over 300 st"] == "no"
-    assert claim(neg, laps)["DIRL's return over 300 st"] == "no"
-    slow = dict(laps) | {("a", "amddpg"): [3]}  # DIRL 2 against 3: not half
-    assert claim(ok, slow)["DIRL needs about half the"] == "no"
-    never = dict(laps) | {("b", "dirl"): [None]}
-    assert claim(ok, never)["DIRL needs about half the"] == "no"
+    def claims(dirl_a, base=(10,), amddpg=(5,)):
+        cmp = {t: {"per_seed": {}, "rows": {"dirl": dirl_a if t == "a" else row(),
+                                             "ddpg": row(first=base), "amddpg": row(first=amddpg)}} for t in ("a", "b")}
+        return [c["holds"] for c in paper_claims(cmp, ["a", "b"])[:3]]
+    assert claims(row()) == ["yes", "yes", "yes"]
+    assert claims(row(lo=-1.0))[0] == "no" and claims(row(head=0.3))[0] == "no" and claims(row(fails=1))[0] == "no"
+    assert claims(row(line=False))[1] == "no" and claims(row(points=3))[1] == "yes" and claims(row(points=2))[1] == "no"
+    assert claims(row(), amddpg=(3,))[2] == "no"  # DIRL 2 against 3: not half
+    assert claims(row(), base=(None,), amddpg=(None,))[2] == "yes"  # they never lap
+    assert claims(row(first=(None,)))[2] == "no"

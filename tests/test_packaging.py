@@ -92,4 +92,4 @@ def test_pip_install_learn_runs_the_quick_main_job(tmp_path):
     by_policy = {r["policy"]: r for r in rows}
     assert {"il", "dirl"} <= set(by_policy), by_policy.keys()
     for r in by_policy.values():  # each policy was driven and scored
-        assert r["distance (m)"] > 0 and math.isfinite(r["return (300 steps)"]), r
+        assert r["test_distance_m"] > 0 and math.isfinite(r["test_return"]), r

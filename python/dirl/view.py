@@ -1,8 +1,15 @@
-"""`python -m dirl.view`: the expert drives a lap and the camera's frames are recorded.
+"""`python -m dirl.view`: a driver drives a lap and the camera's frames are recorded: the
+expert, or a trained policy of a run folder.
 
     python -m dirl.view --track g-track-1 --out lap.gif [--grid frames.png] [--overhead map.png]
     python -m dirl.view --track /path/to/track.xml --appearance-seed 7
     python -m dirl.view --track dirl-technical --visual-randomization [STRENGTH]
+    python -m dirl.view --run runs/<run> --policy dirl-best --out dirl.gif
+
+`--run RUN --policy il|dirl|dirl-best` drives a run folder's IL policy (its il.pt, at 20 ms a
+step), its final RL policy (rl/latest.pt) or its best test-drive policy (rl/best.pt), at the
+run's action repeat, on the run's track unless `--track` names another; `dirl` stands for the
+run's RL algorithm (ddpg, amddpg, ...). This needs the `learn` extra (torch).
 
 `--track` takes any track: a built-in or installed TORCS name (`dirl.list_tracks()`) or a
 track file. The colours are the fixed look (the surfaces the track file names) unless
@@ -26,10 +33,10 @@ import numpy as np
 import dirl
 
 
-def record(track: str, steps: int, every: int, size: int, seed: int = 0, appearance_seed: int | None = None,
-           visual_randomization: float | None = None):
-    """The expert's lap from the start line (`dirl.learn.evaluate.rollout`, which needs no
-    torch): every `every`-th camera frame, the driven path and the track."""
+def record(track: str, steps: int, every: int, size: int | tuple[int, int], seed: int = 0, appearance_seed: int | None = None,
+           visual_randomization: float | None = None, act=None, action_repeat: int = 1):
+    """A lap from the start line (`dirl.learn.evaluate.rollout`, which needs no torch) by `act`
+    (default: the expert): every `every`-th camera frame, the driven path and the track."""
     from dirl.learn.evaluate import rollout
     from dirl.learn.yardstick import expert
 
@@ -38,10 +45,35 @@ def record(track: str, steps: int, every: int, size: int, seed: int = 0, appeara
     def keep(t, obs, env):
         if (t - 1) % every == 0:
             frames.append(obs["image"][0].transpose(1, 2, 0).copy())
-    drives = rollout(track, expert, steps=steps, laps=1, horizons=(), image_size=(size, size), on_step=keep,
+    size = (size, size) if isinstance(size, int) else tuple(size)
+    drives = rollout(track, act or expert, steps=steps, laps=1, horizons=(), image_size=size, on_step=keep,
+                     action_repeat=action_repeat,
                      env_options={"appearance_seed": appearance_seed, "visual_randomization": visual_randomization,
                                   "seed": seed})
-    return frames, drives.trajectories[0][:, :2], dirl.load_track(track)
+    return frames, drives.trajectories[0][:, :2], dirl.load_track(track), drives.row(0)
+
+
+POLICIES = ("il", "dirl", "dirl-best")
+
+
+def run_policy(run: Path, policy: str):
+    """(act, action repeat, track, image size) of a run folder's `policy` (one of POLICIES)."""
+    from dirl.learn.config import saved_config
+    from dirl.learn.evaluate import net_policy
+    from dirl.learn.pipeline import load_learner
+    from dirl.learn.split import load_il_checkpoint
+
+    cfg = saved_config(run)
+    il_path = Path(cfg.run.il_checkpoint or run / "il" / "il.pt")
+    il_net = load_il_checkpoint(il_path)[0] if il_path.is_file() else None
+    if policy == "il":
+        if il_net is None:
+            raise SystemExit(f"--policy il: {run} has no IL policy ({il_path} is missing)")
+        return net_policy(il_net), 1, cfg.run.track, cfg.run.image_size
+    ck = run / "rl" / ("best.pt" if policy == "dirl-best" else "latest.pt")
+    if not ck.is_file():
+        raise SystemExit(f"--policy {policy}: {run} has no {ck.relative_to(run)} (a run of {cfg.run.algo})")
+    return load_learner(cfg, il_net, ck).policy(), cfg.rl.action_repeat, cfg.run.track, cfg.run.image_size
 
 
 def save_gif(frames, path: Path, scale: int, fps: int) -> None:
@@ -85,7 +117,9 @@ def save_grid(frames, path: Path, n: int = 16) -> None:
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m dirl.view", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--track", default=dirl.DEFAULT_TRACK, help="track name or TORCS track file")
+    p.add_argument("--track", default="", help=f"track name or TORCS track file (default: the run's, else {dirl.DEFAULT_TRACK})")
+    p.add_argument("--run", default="", help="a run folder of python -m dirl.train: drive its --policy")
+    p.add_argument("--policy", choices=POLICIES, default="dirl", help="with --run: il, dirl (rl/latest.pt) or dirl-best (rl/best.pt)")
     p.add_argument("--appearance-seed", type=int, default=None, metavar="N",
                    help="randomise the colours and light from seed N (default: the fixed look)")
     p.add_argument("--visual-randomization", type=float, nargs="?", const=1.0, default=None, metavar="STRENGTH",
@@ -95,16 +129,21 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", default="lap.gif", help="animated GIF of the camera's frames")
     p.add_argument("--grid", default="", help="PNG grid of frames (default: <out>_grid.png)")
     p.add_argument("--overhead", default="", help="PNG overhead map with the path (default: <out>_map.png)")
-    p.add_argument("--steps", type=int, default=6000, help="longest drive (20 ms steps)")
-    p.add_argument("--every", type=int, default=5, help="keep one frame every N steps")
-    p.add_argument("--size", type=int, default=64, help="image size (pixels)")
+    p.add_argument("--steps", type=int, default=6000, help="longest drive (actions)")
+    p.add_argument("--every", type=int, default=5, help="keep one frame every N actions")
+    p.add_argument("--size", type=int, default=64, help="image size (pixels; a run's policy sees the run's)")
     p.add_argument("--scale", type=int, default=3, help="upscaling of the GIF")
     a = p.parse_args(argv)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    frames, path, track = record(a.track, a.steps, a.every, a.size, seed=a.seed, appearance_seed=a.appearance_seed,
-                                 visual_randomization=a.visual_randomization)
-    fps = max(1, round(50 / a.every))
+    act, k, track_name, size = None, 1, a.track or dirl.DEFAULT_TRACK, (a.size, a.size)
+    who = "expert"
+    if a.run:
+        act, k, run_track, size = run_policy(Path(a.run), a.policy)
+        track_name, who = a.track or run_track, a.policy
+    frames, path, track, row = record(track_name, a.steps, a.every, size, seed=a.seed, appearance_seed=a.appearance_seed,
+                                      visual_randomization=a.visual_randomization, act=act, action_repeat=k)
+    fps = max(1, round(50 / (a.every * k)))
     save_gif(frames, out, a.scale, fps)
     mp4 = out.with_suffix(".mp4")
     made_mp4 = save_mp4(frames, mp4, a.scale, fps)
@@ -113,8 +152,9 @@ def main(argv: list[str] | None = None) -> None:
     from dirl.learn.report import plot_trajectories
 
     overhead = Path(a.overhead or out.with_name(out.stem + "_map.png"))
-    plot_trajectories(track, {"expert": path}, overhead)
-    print(f"{len(frames)} frames -> {out}" + (f", {mp4}" if made_mp4 else " (no ffmpeg: no MP4)") + f"; {grid}; {overhead}")
+    plot_trajectories(track, {who: path}, overhead)
+    print(f"{who} on {track.name}: {row['distance_m']:.0f} m, laps {row['laps']}, {row['failure']}; "
+          f"{len(frames)} frames -> {out}" + (f", {mp4}" if made_mp4 else " (no ffmpeg: no MP4)") + f"; {grid}; {overhead}")
 
 
 if __name__ == "__main__":

@@ -205,23 +205,36 @@ class RLConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """Test drives during training and the final evaluation."""
+    """Test drives during training and the final evaluation (docs/learning.md, "Evaluation")."""
 
     steps: int = 6000
-    """Longest test drive (actions)."""
+    """Longest drive from the start line or a lap point (actions)."""
     every: int = 10_000
     """A greedy test drive every this many RL env steps, and one before learning (0: none)."""
+    seconds: float = 24.0
+    """Length of every drive from the selection and test starts, in simulated seconds (the
+    same for every control rate: 1,200 actions at action repeat 1, 300 at 4)."""
+    selection_starts: int = 16
+    """Test drives during training and DAgger's round tests also drive from this many points
+    of the track (`evaluate.SELECTION_SEED`); best.pt and the DAgger round are chosen on them
+    (fewer failures, then the higher mean return) (0: on the start line's drive alone)."""
     starts: int = 32
-    """The final evaluation also drives each policy from this many random points of the track
-    (the same for every run; 300 actions each) (0: none)."""
+    """The final evaluation drives each policy from this many test starts (`evaluate.TEST_SEED`,
+    the same for every run and never used for a choice), and one lap from the start line and
+    from 4 fixed points."""
+    reference: bool = True
+    """Also search the reference driver on the selection starts and drive it from the test
+    starts (the headroom: (R_policy - R_IL) / (R_reference - R_IL))."""
     tracks: tuple[str, ...] = ()
     """Tracks to test on besides the training track."""
     il: bool = True
-    """Also test the IL policy (for IL-against-RL comparisons)."""
+    """Also test the IL policy (at its trained control rate and at the run's) as the baseline."""
 
     def __post_init__(self):
         _check(self.steps >= 1, "eval.steps", "must be at least 1")
-        _check(self.every >= 0 and self.starts >= 0, "eval.every/starts", "must be >= 0")
+        _check(self.every >= 0 and self.selection_starts >= 0, "eval.every/selection_starts", "must be >= 0")
+        _check(self.starts >= 2, "eval.starts", f"must be at least 2 (a paired comparison), got {self.starts}")
+        _check(_finite(self.seconds) and self.seconds > 0, "eval.seconds", f"must be > 0, got {self.seconds}")
 
 
 @dataclass(frozen=True)
@@ -253,7 +266,7 @@ QUICK = {"il": {"labels": 256, "dagger_rounds": 1, "epochs": 2},
          "rl": {"steps": 600, "critic_warmup": 100, "warmup_steps": 100, "buffer_size": 5000, "max_episode_steps": 100,
                 "batch_size": 64,
                 "num_envs": 4},
-         "eval": {"steps": 300, "every": 300, "starts": 2}}
+         "eval": {"steps": 300, "every": 300, "starts": 2, "selection_starts": 2, "seconds": 2.0}}
 """`--quick`: the same code on tiny budgets (smoke tests; a run takes about a minute)."""
 
 

@@ -5,9 +5,10 @@ Round 0 lets the expert drive (beta = 1) and records `il.labels` (image, expert 
 Each later round k lets the current network drive, except that on each step each car executes
 the expert's action with probability beta_k = beta0 * beta_decay ** (k - 1); the expert labels
 every state visited; the new pairs join all earlier ones and the network is retrained on the
-aggregate (warm-started). After each round a test drive from the start line scores the round;
-the round kept is the best by `round_score`: a completed lap first, then the shorter lap time
-(or, without a lap, the longer distance), then the 300-step return.
+aggregate (warm-started). After each round the net drives from the start line and from the
+selection starts (`evaluate.training_test`, at the labels' 20 ms); the round kept is the best by
+`evaluate.selection_score`: fewer failures from the selection starts, then the higher mean
+return over them. The test starts of the final evaluation play no part in the choice.
 
 Affordances (`il.affordances` = w > 0): the features also feed a linear head trained to
 predict `AFFORDANCES` of the labelled state (DeepDriving's "direct perception", Chen et al.
@@ -25,7 +26,7 @@ from torch import nn
 
 from dirl.learn.config import TrainConfig, to_dict
 from dirl.learn.data import AFFORDANCES, collect, collect_env, save_il_dataset
-from dirl.learn.evaluate import net_policy, start_line_drive
+from dirl.learn.evaluate import net_policy, selection_score, training_test
 from dirl.learn.nets import ILNet, NetConfig, pick_device
 from dirl.learn.split import save_il_checkpoint
 
@@ -39,12 +40,6 @@ def _quiet(stage: str, stats: dict) -> None:
 def beta_for_round(beta0: float, beta_decay: float, k: int) -> float:
     """The probability that a car executes the expert's action in round k."""
     return 1.0 if k == 0 else beta0 * beta_decay ** (k - 1)
-
-
-def round_score(test: dict) -> tuple:
-    """How rounds rank (higher is better): a lap, then a shorter lap time or a longer distance, then the return."""
-    lapped = test["laps"] >= 1
-    return (lapped, -test["lap_time_s"] if lapped else test["distance_m"], test.get("return_300", 0.0))
 
 
 def train(net: ILNet, images: np.ndarray, actions: np.ndarray, epochs: int, max_updates: int, batch_size: int,
@@ -114,13 +109,14 @@ def run_dagger(cfg: TrainConfig, out_dir: Path | None = None, progress: Progress
         losses = train(net, images, actions, il.epochs, il.max_updates, il.batch_size, il.lr, device, rng,
                        affordances, il.affordances, progress)
         train_s = time.perf_counter() - t0
-        ev = start_line_drive(act, run.track, run.reward, cfg.eval.steps, image_size=run.image_size, horizons=(300,))
+        ev = training_test(act, run.track, reward=run.reward, starts=cfg.eval.selection_starts, seconds=cfg.eval.seconds,
+                           line_steps=cfg.eval.steps, image_size=run.image_size)
         row = {"round": k, "beta": beta, "labels": len(actions), **cstats, "train_s": train_s, "loss": losses[-1],
                **{f"eval_{key}": v for key, v in ev.items() if key != "trajectory"}}
         rows.append(row)
         progress("round_done", row)
-        if best is None or round_score(ev) > best[0]:
-            best = (round_score(ev), k)
+        if best is None or selection_score(ev) > best[0]:
+            best = (selection_score(ev), k)
             best_state = {n: v.detach().clone() for n, v in net.state_dict().items()}
     net.load_state_dict(best_state)
     for r in rows:
@@ -133,4 +129,4 @@ def run_dagger(cfg: TrainConfig, out_dir: Path | None = None, progress: Progress
             "device": str(device), "selected_round": best[1]}
 
 
-__all__ = ["run_dagger", "train", "beta_for_round", "round_score"]
+__all__ = ["run_dagger", "train", "beta_for_round"]

@@ -50,26 +50,65 @@ def eq7_zones(d1: np.ndarray) -> dict[str, np.ndarray]:
 
 @dataclass(frozen=True)
 class Starts:
-    """Where a rollout's cars start. `seed` None: one car at the start line; else `count` cars
-    at random points of the track (on the axis, at rest), fixed by the track and `seed`."""
+    """Where a rollout's cars start, on the axis and at rest, in this order: the start line
+    (`start_line`), `count` points drawn uniformly along the track by `seed`, and the fixed
+    fractions `points` of the lap. The same for every policy on a track."""
 
-    count: int = 1
+    start_line: bool = True
+    count: int = 0
     seed: int | None = None
+    points: tuple[float, ...] = ()
+    copies: int = 1
+    """The whole set this many times over (to drive several variants of a policy side by side)."""
+
+    def __post_init__(self):
+        if self.count < 0 or (self.count and self.seed is None):
+            raise ValueError(f"random starts need a count >= 0 and a seed, got count {self.count}, seed {self.seed}")
+        if any(not 0 <= f < 1 for f in self.points):
+            raise ValueError(f"start points are fractions of the lap in [0, 1), got {self.points}")
+        if self.copies < 1 or self.n == 0:
+            raise ValueError("a rollout needs at least one start")
 
     @staticmethod
     def line() -> "Starts":
-        return Starts(1, None)
+        return Starts(True)
 
     @staticmethod
     def random(count: int, seed: int) -> "Starts":
         if count < 1:
             raise ValueError(f"starts must be at least 1, got {count}")
-        return Starts(count, seed)
+        return Starts(False, count, seed)
+
+    @staticmethod
+    def at(*fractions: float) -> "Starts":
+        return Starts(False, points=tuple(float(f) for f in fractions))
+
+    @property
+    def n(self) -> int:
+        return (int(self.start_line) + self.count + len(self.points)) * self.copies
+
+    def positions(self, length: float) -> np.ndarray:
+        """Distances from the start line (m) of the cars, on a track `length` m long."""
+        rand = np.random.default_rng(self.seed).uniform(0.0, length, self.count) if self.count else np.zeros(0)
+        one = np.concatenate([np.zeros(int(self.start_line)), rand, np.asarray(self.points, np.float64) * length])
+        return np.tile(one, self.copies)
 
 
-#: Seeds of the start sets (issue 23's protocol: choose on one set, report on another).
+#: Seeds of the start sets: checkpoints and DAgger rounds are chosen on the selection starts,
+#: reported figures come from the test starts.
 SELECTION_SEED = 1
 TEST_SEED = 0
+#: The fixed full-lap start points, as fractions of the lap (the start line is driven besides).
+LAP_POINTS = (0.125, 0.375, 0.625, 0.875)
+TEST_SECONDS = 24.0
+"""Length of the drives from the selection and test starts, in simulated seconds, the same for
+every control rate: 1,200 actions at k = 1, 300 at k = 4 (the paper's 300 steps)."""
+CONTROL_DT = 0.02
+
+
+def actions_in(seconds: float, action_repeat: int) -> int:
+    """Actions of `action_repeat` control steps of 20 ms in `seconds`."""
+    return max(1, round(seconds / (CONTROL_DT * action_repeat)))
 
 
 @dataclass
@@ -120,23 +159,30 @@ def zone_stats(traj: np.ndarray) -> dict:
             "abs_trackpos_curves": mean(pos, zones["curve"])}
 
 
-def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7", steps: int = 6000,
+def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7", steps: int | np.ndarray = 6000,
             action_repeat: int = 1, laps: int | None = 1, horizons: tuple[int, ...] = (300, LONG_HORIZON),
             image: bool = True, image_size=(64, 64), expert_speed: float = 1.0, record: bool = True,
             on_step: Callable[[int, dict, "dirl.VecEnv"], None] | None = None, env_options: dict | None = None) -> Drives:
-    """Drives `starts.count` cars with `act` (see the module doc). A car stops at its first
-    failure, after `steps` actions, or (`laps` not None) once it has `laps` laps and has driven
-    max(`horizons`) actions. `on_step(t, obs, env)` is called after every step (t from 1);
-    `env_options`: more `VecEnv` arguments (a look: `appearance_seed`, `visual_randomization`;
-    `seed`, for the start line's env, default 0)."""
+    """Drives `starts.n` cars with `act` (see the module doc). A car stops at its first
+    failure, after `steps` actions (one number, or one per car), or (`laps` not None) once it
+    has `laps` laps and has driven max(`horizons`) actions. `on_step(t, obs, env)` is called
+    after every step (t from 1); `env_options`: more `VecEnv` arguments (a look:
+    `appearance_seed`, `visual_randomization`; `seed`, default 0)."""
     starts = starts or Starts.line()
-    n = starts.count
+    n = starts.n
     opts = dict(env_options or {})
-    seed = opts.pop("seed", 0) if starts.seed is None else starts.seed
+    seed = opts.pop("seed", 0)
+    caps = np.broadcast_to(np.asarray(steps, np.int64), (n,)).copy()
+    if caps.min() < 1:
+        raise ValueError(f"steps must be at least 1, got {steps}")
+    steps = int(caps.max())
     env = dirl.VecEnv(track, num_envs=n, seed=seed, reward=reward, max_steps=(steps + 1) * action_repeat,
                       image=image, image_size=tuple(image_size), action_repeat=action_repeat,
-                      random_start=starts.seed is not None, perturb=0.0, expert_speed=expert_speed, **opts)
-    obs, _ = env.reset(seed=seed)
+                      perturb=0.0, expert_speed=expert_speed, **opts)
+    env.reset(seed=seed)
+    for i, s0 in enumerate(starts.positions(env.track.length)):
+        env.place(i, float(s0))
+    obs, _ = env.observe()
     names = env.sensor_names
     cols = [names.index(k) for k in ("speedX", "trackPos", "d1")]
     start_m = obs["sensors"][:, names.index("distFromStart")].astype(np.float64)
@@ -173,6 +219,7 @@ def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7
             active[i] = False
         if laps is not None:
             active[idx[(info["lap"][idx] >= laps) & (t >= horizon)]] = False
+        active[caps <= t] = False
         if not active.any():
             break
     return Drives(dist, lap, lap_time, n_steps, failure, rets, total, start_m, ctrl,
@@ -187,11 +234,11 @@ def start_line_drive(act: Act, track, reward: str = "eq7", steps: int = 6000, ac
 
 
 def from_starts(act: Act, track, starts: int, seed: int = TEST_SEED, steps: int = 300, reward: str = "eq7",
-                action_repeat: int = 1, image_size=(64, 64)) -> Drives:
+                action_repeat: int = 1, image_size=(64, 64), record: bool = False) -> Drives:
     """`starts` drives of `steps` actions from random points (the same for every policy with
     this seed), each counted up to its first failure."""
     return rollout(track, act, Starts.random(starts, seed), reward=reward, steps=steps, action_repeat=action_repeat,
-                   laps=None, horizons=(steps,), image_size=image_size, record=False)
+                   laps=None, horizons=(steps,), image_size=image_size, record=record)
 
 
 def net_policy(net, device=None) -> Act:
@@ -214,3 +261,108 @@ def paired_difference(a: np.ndarray, b: np.ndarray, n_boot: int = 10_000, seed: 
     boots = d[rng.integers(0, len(d), (n_boot, len(d)))].mean(1)
     lo, hi = np.percentile(boots, [2.5, 97.5])
     return {"mean": float(d.mean()), "ci95": (float(lo), float(hi)), "n": len(d)}
+
+
+def selection_score(test: dict) -> tuple[int, float]:
+    """How checkpoints and DAgger rounds rank (higher is better), from a `training_test`: fewer
+    failures from the selection starts, then the higher mean return over them."""
+    return (-int(test["selection_failures"]), float(test["selection_return"]))
+
+
+def training_test(act: Act, track, *, reward: str = "eq7", action_repeat: int = 1, starts: int = 16,
+                  seconds: float = TEST_SECONDS, line_steps: int = 6000, image_size=(64, 64)) -> dict:
+    """The test drive of a checkpoint or a DAgger round, in one batch: the start line (driven
+    to a lap, at most `line_steps` actions: the row of `Drives.row`, the paper's test) and
+    `starts` selection starts (`SELECTION_SEED`, `seconds` each): `selection_return` (mean),
+    `selection_failures`, `selection_horizon` (actions)."""
+    h = actions_in(seconds, action_repeat)
+    d = rollout(track, act, Starts(True, starts, SELECTION_SEED if starts else None), reward=reward,
+                steps=np.array([line_steps] + [h] * starts), action_repeat=action_repeat, laps=1,
+                horizons=(300, h), image_size=image_size, record=False)
+    row = d.row(0)
+    sel = d.returns[h][1:]
+    return row | {"selection_return": float(sel.mean()) if starts else row[f"return_{h}"],
+                  "selection_failures": int(d.failed[1:].sum()) if starts else int(d.failed[0]),
+                  "selection_horizon": h}
+
+
+@dataclass
+class Evaluation:
+    """One policy's drives under the evaluation protocol on one track: `test`, from the test
+    starts, `horizon` actions each; `laps`, one lap from the start line and from each of
+    `LAP_POINTS` (car 0 is the start line, the paper's test)."""
+
+    policy: str
+    action_repeat: int
+    horizon: int
+    test: Drives
+    laps: Drives
+
+    @property
+    def returns(self) -> np.ndarray:
+        """Per test start, the return over `horizon` actions (TEST_SECONDS)."""
+        return self.test.returns[self.horizon]
+
+    def per_start_zones(self) -> dict[str, np.ndarray]:
+        """Per test start: mean speed (km/h) and |trackPos| in eq7's curves (NaN: no curve driven)."""
+        z = [zone_stats(t) for t in self.test.trajectories]
+        return {"speed_curves_kmh": np.array([x["speed_curves_kmh"] for x in z]),
+                "abs_trackpos_curves": np.array([x["abs_trackpos_curves"] for x in z])}
+
+    def summary(self) -> dict:
+        t, lp = self.test, self.laps
+        failed = t.failed
+        traj = np.concatenate(t.trajectories) if t.trajectories else np.zeros((0, 5), np.float32)
+        line = lp.row(0)
+        return {"policy": self.policy, "action_repeat": self.action_repeat, "test_starts": len(failed),
+                "test_return": float(self.returns.mean()), "test_return_sd": float(self.returns.std(ddof=1)) if len(failed) > 1 else 0.0,
+                "test_failures": int(failed.sum()), "test_distance_m": float(t.distance_m.mean()),
+                "distance_before_failure_m": float(t.distance_m[failed].mean()) if failed.any() else float("nan"),
+                "start_line_lap": bool(lp.laps[0] >= 1), "lap_time_s": line["lap_time_s"],
+                "lap_points_lapped": int((lp.laps[1:] >= 1).sum()), "lap_points": len(lp.laps) - 1,
+                "paper_return_300": line["return_300"], "start_line_failure": line["failure"],
+                "start_line_distance_m": line["distance_m"], "avg_speed_kmh": line["avg_speed_kmh"],
+                "mean_abs_trackpos": float(np.mean(np.abs(traj[:, 3]))) if len(traj) else float("nan"),
+                **zone_stats(traj)}
+
+
+def evaluate_policy(act: Act, track, name: str = "policy", *, action_repeat: int = 1, reward: str = "eq7",
+                    starts: int = 32, seed: int = TEST_SEED, seconds: float = TEST_SECONDS,
+                    lap_points: tuple[float, ...] = LAP_POINTS, image: bool = True, image_size=(64, 64),
+                    expert_speed: float = 1.0, lap_steps: int | None = None) -> Evaluation:
+    """The evaluation protocol's drives of one policy (docs/learning.md, "Evaluation"): from
+    `starts` test starts (`seed`), `seconds` each, recorded; and one lap from the start line
+    and from `lap_points`, each allowed one simulated second per 8 m of track and 60 s more
+    (at most `lap_steps` actions)."""
+    h = actions_in(seconds, action_repeat)
+    kw = dict(reward=reward, action_repeat=action_repeat, image=image, image_size=image_size, expert_speed=expert_speed)
+    test = rollout(track, act, Starts.random(starts, seed), steps=h, laps=None, horizons=(h,), **kw)
+    length = dirl.load_track(track).length if not isinstance(track, dirl.Track) else track.length
+    cap = min(actions_in(length / 8.0 + 60.0, action_repeat), lap_steps or 1 << 30)
+    laps = rollout(track, act, Starts(True, points=tuple(lap_points)), steps=cap, laps=1, horizons=(300,),
+                   record=False, **kw)
+    return Evaluation(name, action_repeat, h, test, laps)
+
+
+def headroom_captured(r_policy: float, r_il: float, r_reference: float) -> float:
+    """(R_policy - R_IL) / (R_reference - R_IL): the share of the gap between the IL policy and
+    the reference driver that the policy closes (NaN when the reference is not above IL)."""
+    gap = r_reference - r_il
+    return float((r_policy - r_il) / gap) if gap > 0 else float("nan")
+
+
+def compare(evals: dict[str, Evaluation], baseline: str, reference: str | None = None) -> list[dict]:
+    """Per policy: its paired difference to `baseline` over the test starts (mean, bootstrap
+    95% CI) and, with `reference`, the headroom it captures."""
+    base = evals[baseline]
+    rows = []
+    for name, ev in evals.items():
+        row = ev.summary()
+        if name != baseline:
+            pd_ = paired_difference(ev.returns, base.returns)
+            row |= {"vs": baseline, "paired_mean": pd_["mean"], "paired_ci95": pd_["ci95"]}
+        if reference is not None and name not in (reference, baseline):
+            row["headroom_captured"] = headroom_captured(float(ev.returns.mean()), float(base.returns.mean()),
+                                                         float(evals[reference].returns.mean()))
+        rows.append(row)
+    return rows

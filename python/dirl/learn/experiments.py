@@ -1,25 +1,28 @@
-"""`python -m dirl.experiments paper`: the paper's comparison as one command;
-`python -m dirl.experiments il`: DAgger against behavioural cloning with the same labels.
+"""`python -m dirl.experiments paper`: the paper's comparison as one command, under the
+evaluation protocol; `python -m dirl.experiments il`: DAgger against behavioural cloning with
+the same labels, under the same protocol.
 
-On three tracks (TORCS's g-track-1 when it can be found — ../shared/tracks, $DIRL_SHARED_TRACKS
-or an installed torcs-data — else dirl-speedway; then dirl-technical and dirl-spirals, or
-`--tracks`): IL (DAgger), DDPG (from pixels), AMDDPG and DIRL with reward eq7, plus DIRL with
-eq6 and eq6-limit50 on the first track; `--seeds N` repeats with seeds 0..N-1. One IL stage per
-track and seed is trained and shared by IL, DIRL and AMDDPG; each RL run has 20,000 env steps
-unless `--steps` (about 90 minutes in all on 2 CPU cores). Writes `experiment.md` with the
-figures, the Table 7 analogue and, beside each of the paper's claims, what this run measured
-(beside each 300-step ratio, that of the reference plan steered by the IL policy,
-`dirl.learn.yardstick`: what keeping the IL steering leaves to the speed; and DIRL's ratio over
-the runs' 300-step drives from random points of the track, `eval.starts`: the start line is one
-stretch). `--dirl-config FILE` (e.g. configs/dirl-speed.toml) gives the DIRL runs `dirl.train`
-settings; of those, the ones that change what a step is or the shared IL stage
-(`SHARED_BY_ALL_RUNS`: `rl.action_repeat` and the `il` section) go to every run, so that IL,
-DDPG, AMDDPG and DIRL are measured in the same steps from the same IL stage.
+`paper`, on three tracks (TORCS's g-track-1 when it can be found — ../shared/tracks,
+$DIRL_SHARED_TRACKS or an installed torcs-data — else dirl-speedway; then dirl-technical and
+dirl-spirals, or `--tracks`) with reward eq7 and `--seeds` IL seeds (3): for each track and seed
+one IL stage (DAgger), then one run of each RL algorithm from it: DDPG from pixels,
+DDPG-features and AMDDPG (the frozen IL encoder, a random actor), DIRL (the IL actor), and
+`dirl-no-anchor`, DIRL without its pull towards the IL actor (an ablation: the anchor is DIRL's
+own addition, not the paper's). On the first track also DIRL with eq6. Every RL run has the
+same settings (`--config FILE`, a `dirl.train` file, over the defaults; the same exploration
+noise for all) and budget (`--steps`, 20,000 env steps): they differ only in what the paper
+compares, the encoder and the actor's initialisation, and in the anchor for DIRL.
+
+Every policy is evaluated by `dirl.learn.evaluate`'s protocol (docs/learning.md): the same 32
+test starts per track for every run, paired differences with bootstrap CIs, the headroom to
+the reference driver, failures and laps. Writes `experiment.md` (claims, tables, figures) and
+`experiment.json`.
 
 `il` trains, on each track (g-track-1 and the built-in tracks by default), DAgger (beta 1, then
 0.5, 0.25, ...) and behavioural cloning through the same loop with beta = 1 in every round: the
-same labels per round, the same training after each round, the same test drive and the same
-choice of the best round; only who drives while the expert labels differs. Writes `il.md`.
+same labels per round, the same training after each round, the same selection starts for the
+choice of the round; only who drives while the expert labels differs. Both are then evaluated
+from the test starts. Writes `il.md`.
 """
 from __future__ import annotations
 
@@ -33,15 +36,7 @@ import numpy as np
 import dirl
 from dirl.learn import pipeline as P
 from dirl.learn.config import QUICK, TrainConfig, from_dict, load_file
-from dirl.learn.report import (
-    plot_learning_curves,
-    plot_return_300,
-    plot_speed_map,
-    plot_trajectories,
-    read_csv,
-    save_json,
-    table,
-)
+from dirl.learn.report import plot_learning_curves, read_csv, save_json, table
 
 
 def default_tracks() -> list[str]:
@@ -71,13 +66,18 @@ def first_lap_episodes(summary: dict) -> int | None:
     return None if fl is None else int(fl["episodes"])
 
 
-PAPER_ALGOS = ("ddpg", "amddpg", "dirl")
-SHARED_BY_ALL_RUNS = ("il", "rl.action_repeat")
-"""Settings of `--dirl-config` that every run of the experiment gets (IL, DDPG, AMDDPG too): the
-IL stage they share and what a step is."""
+PAPER_ALGOS = ("ddpg", "ddpg-features", "amddpg", "dirl", "dirl-no-anchor")
+#: The settings a run of `paper` gets besides `--config`: what the experiment compares.
+ALGO_SETTINGS = {"ddpg": {"run": {"algo": "ddpg"}}, "ddpg-features": {"run": {"algo": "ddpg-features"}},
+                 "amddpg": {"run": {"algo": "amddpg"}}, "dirl": {"run": {"algo": "dirl"}},
+                 "dirl-no-anchor": {"run": {"algo": "dirl"}, "rl": {"il_anchor": 0.0}}}
+DIRL_ONLY = ("rl.il_anchor", "rl.il_anchor_dims")
+"""Settings of `--config` that only DIRL's runs read (the other algorithms have no IL actor)."""
 EXPERIMENT_OWNED = ("run.algo", "run.track", "run.seed", "run.reward", "rl.steps", "run.out", "run.il_checkpoint",
-                    "run.progress", "eval.il")
-"""What the experiment sets for each run itself; `--dirl-config` may not."""
+                    "run.progress", "eval.il", "eval.reference")
+"""What the experiment sets for each run itself; `--config` may not."""
+PAPER_STEPS = 20_000
+"""RL env steps of a run in `paper` unless `--steps`. `dirl.train` alone defaults to 40,000."""
 
 
 def _flat(d: dict, prefix: str = "") -> dict:
@@ -92,29 +92,10 @@ def _nest(flat: dict) -> dict:
     for k, v in flat.items():
         *path, last = k.split(".")
         d = out
-        for p in path:
-            d = d.setdefault(p, {})
+        for part in path:
+            d = d.setdefault(part, {})
         d[last] = v
     return out
-
-
-def read_dirl_config(path: str) -> tuple[dict, dict]:
-    """`--dirl-config`: (settings for every run, settings for the DIRL runs only), as nested
-    mappings, checked now (unknown names, bad values) rather than after the first IL stage."""
-    from dirl.learn.config import read_file
-
-    d = read_file(path)
-    try:
-        cfg = load_file(path)
-    except ValueError as e:
-        raise SystemExit(f"--dirl-config {e}") from None
-    if cfg.run.algo != "dirl":
-        raise SystemExit(f"--dirl-config {path}: sets run.algo; its settings are for the dirl runs")
-    flat = {k: v for k, v in _flat(d).items() if k != "run.algo"}
-    if owned := sorted(k for k in flat if k in EXPERIMENT_OWNED):
-        raise SystemExit(f"--dirl-config {path}: {', '.join(owned)} are set by the experiment for each run")
-    shared = {k: v for k, v in flat.items() if any(k == s or k.startswith(s + ".") for s in SHARED_BY_ALL_RUNS)}
-    return _nest(shared), _nest({k: v for k, v in flat.items() if k not in shared})
 
 
 def _merge(*ds: dict) -> dict:
@@ -125,22 +106,42 @@ def _merge(*ds: dict) -> dict:
     return out
 
 
-PAPER_STEPS = 20_000
-"""RL env steps of a run in `paper` unless `--steps`. `dirl.train` alone defaults to 40,000."""
+def read_experiment_config(path: str) -> dict:
+    """`--config`: the settings of every run, as a nested mapping, checked now (unknown names,
+    bad values, options the experiment sets) rather than after the first IL stage."""
+    from dirl.learn.config import read_file
+
+    try:
+        load_file(path)
+    except ValueError as e:
+        raise SystemExit(f"--config {e}") from None
+    flat = _flat(read_file(path))
+    if owned := sorted(k for k in flat if k in EXPERIMENT_OWNED):
+        raise SystemExit(f"--config {path}: {', '.join(owned)} are set by the experiment for each run")
+    return _nest(flat)
+
+
+def load_eval(run_dir: Path, track: str) -> dict:
+    """A run folder's evaluation on `track`: policy -> its eval.json entry (arrays as arrays)."""
+    import json
+
+    d = json.loads((Path(run_dir) / "eval.json").read_text())
+    return {k.split("|", 1)[1]: {f: np.asarray(v) if isinstance(v, list) else v for f, v in e.items()}
+            for k, e in d.items() if k.split("|", 1)[0] == track}
 
 
 def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int | None, progress: bool,
-              il_from: str = "", algos: tuple[str, ...] = PAPER_ALGOS, dirl_config: str = "") -> Path:
-    shared, dirl_only = read_dirl_config(dirl_config) if dirl_config else ({}, {})
+              il_from: str = "", algos: tuple[str, ...] = PAPER_ALGOS, config: str = "") -> Path:
+    shared = read_experiment_config(config) if config else {}
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    results: dict = {}
-    plans: dict = {}  # (seed, track) -> il_steering_plan_return
-    action_repeat = shared.get("rl", {}).get("action_repeat", 1)
+    runs: dict = {}  # (seed, track, name) -> summary of dirl.train's run
+    noise = from_dict(TrainConfig, _merge(shared, {"run": {"algo": "dirl"}})).noise
     for seed in range(seeds):
         for ti, track in enumerate(tracks):
-            base = _merge(QUICK if quick else {}, {"run": {"track": track, "seed": seed, "out": str(out / "runs"),
-                                                             "progress": progress, "reward": "eq7"}}, shared)
+            base = _merge(QUICK if quick else {}, shared, {"run": {"track": track, "seed": seed, "out": str(out / "runs"),
+                                                                    "progress": progress, "reward": "eq7"},
+                                                            "rl": {"noise": noise}})
             if steps:
                 base = _merge(base, {"rl": {"steps": steps}})
             reuse = Path(il_from) / f"{track_label(track)}__dagger__{seed}" / "il.pt" if il_from else None
@@ -148,223 +149,279 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
             if reuse is not None and reuse.is_file():
                 il_cfg = _merge(il_cfg, {"run": {"il_checkpoint": str(reuse)}})
             il = P.run(from_dict(TrainConfig, il_cfg))
+            runs[(seed, track, "il")] = il
             il_ck = il_cfg["run"].get("il_checkpoint") or str(Path(il["run_dir"]) / "il" / "il.pt")
             jobs = [(a, "eq7") for a in PAPER_ALGOS if a in algos]
             if ti == 0 and "dirl" in algos:
-                jobs += [("dirl", "eq6"), ("dirl", "eq6-limit50")]
-            results[(seed, track, "il", "eq7")] = il
-            if "dirl" in algos:
-                plans[(seed, track)] = il_steering_plan_return(il_ck, track, action_repeat)
-            for algo, reward in jobs:
-                cfg = _merge(base, dirl_only if algo == "dirl" else {},
-                             {"run": {"algo": algo, "reward": reward, "il_checkpoint": il_ck if algo != "ddpg" else ""},
-                              "eval": {"il": False}})
-                results[(seed, track, algo, reward)] = P.run(from_dict(TrainConfig, cfg))
+                jobs.append(("dirl", "eq6"))
+            for name, reward in jobs:
+                cfg = _merge(base, ALGO_SETTINGS[name],
+                             {"run": {"reward": reward, "il_checkpoint": il_ck if name != "ddpg" else ""},
+                              "eval": {"il": False, "reference": False}})
+                label = name if reward == "eq7" else f"{name}-{reward}"
+                runs[(seed, track, label)] = P.run(from_dict(TrainConfig, cfg))
     wall = time.perf_counter() - t0
-    notes = []
-    if dirl_config:
-        notes.append(f"DIRL settings from `{dirl_config}`: " + ", ".join(f"{k} = {v}" for k, v in _flat(dirl_only).items())
-                     + (f"; for every run: {', '.join(f'{k} = {v}' for k, v in _flat(shared).items())}" if shared else "") + ".")
-    if action_repeat > 1:
-        notes.append(f"A step is one action held for {action_repeat} control steps of 20 ms "
-                     "(its reward their sum); every step count and return here counts actions.")
-    if shared.get("il") and il_from:
-        notes.append(f"IL stages reused from `{il_from}` where they exist were trained as they were there "
-                     "(the `il` settings apply only to IL stages trained here).")
-    if plans:
-        notes.append("In brackets beside the 300-step ratios: the reference driver (`dirl.learn.yardstick`: 50 km/h in "
-                     "curves, braking at 8 m/s^2) steered by the IL policy, against the IL policy: what a DIRL actor that "
-                     "keeps the IL steering earns by its speed alone.")
-    notes.append("\"From random starts\": the same ratio of the mean 300-step returns from the runs' random start "
-                 "points (`eval.starts`, the same points for every run): every other figure is one drive "
-                 "from the start line, one stretch of the track.")
-    return write_experiment_report(out, tracks, seeds, results, wall, notes, plans)
+    notes = [f"Every RL run: {steps or 'the --quick'} env steps, exploration noise {noise:g}, and the settings of "
+             + (f"`{config}` ({', '.join(f'{k} = {v}' for k, v in _flat(shared).items())})" if config else "dirl.train's defaults")
+             + f"; {', '.join(DIRL_ONLY)} act on DIRL only. `dirl-no-anchor` is DIRL with rl.il_anchor = 0."]
+    return write_experiment_report(out, tracks, seeds, runs, wall, notes)
 
 
-def il_steering_plan_return(il_checkpoint: str, track: str, action_repeat: int, steps: int = 300) -> float:
-    """The eq7 return over `steps` actions from the start line of the reference plan (50 km/h
-    in curves, braking at 8 m/s^2) steered by the IL policy of `il_checkpoint`."""
-    from dirl.learn.evaluate import Starts, net_policy, rollout
-    from dirl.learn.split import load_il_checkpoint
-    from dirl.learn.yardstick import plan_with_steering
+def _pooled(diffs: list[np.ndarray]) -> dict:
+    """Per-start differences of several seeds: the mean over seeds of each start's difference,
+    bootstrapped over starts; and the per-seed means' spread."""
+    from dirl.learn.evaluate import paired_difference
 
-    net, _ = load_il_checkpoint(il_checkpoint)
-    d = rollout(track, plan_with_steering(net_policy(net)), Starts.line(), steps=steps, action_repeat=action_repeat,
-                laps=None, horizons=(steps,), record=False)
-    return float(d.returns[steps][0])
+    m = np.mean(np.stack(diffs), axis=0)
+    pd_ = paired_difference(m, np.zeros_like(m))
+    per_seed = [float(d.mean()) for d in diffs]
+    return pd_ | {"per_seed": per_seed, "sd_seeds": float(np.std(per_seed, ddof=1)) if len(per_seed) > 1 else 0.0}
 
 
-def _eval_row(summary: dict, policy: str) -> dict:
-    for r in summary["evaluation"]:
-        if r["policy"] == policy and r["track"] == summary["config"]["run"]["track"]:
-            return r
-    return {}
+def _ci(d: dict) -> str:
+    return f"{d['mean']:+,.0f} [{d['ci95'][0]:+,.0f}, {d['ci95'][1]:+,.0f}]"
 
 
-def write_experiment_report(out: Path, tracks: list[str], seeds: int, results: dict, wall: float,
-                            notes: list[str] = (), plans: dict | None = None) -> Path:
-    """`plans`: (seed, track) -> the IL-steered eq7 plan's 300-step return, shown beside the
-    300-step ratios."""
-    rows, curves, r300 = [], {}, {}
-    lap_eps: dict = {}
-    for (seed, track, algo, reward), s in results.items():
-        name = algo if reward == "eq7" else f"{algo}-{reward}"
-        policy = "il" if algo == "il" else algo
-        ev = _eval_row(s, policy)
-        run_dir = Path(s["run_dir"])
-        episodes = read_csv(run_dir / "rl" / "episodes.csv") if (run_dir / "rl" / "episodes.csv").is_file() else []
-        fl = first_lap_episodes(s)
-        if algo != "il":
-            lap_eps.setdefault((track, name), []).append(fl)
-        # The final policy, then (RL) the policy of its best greedy test drive (rl/best.pt).
-        best = _eval_row(s, f"{policy}-best")
-        for label, row in [(name, ev)] + ([(f"{name} (best test)", best)] if best else []):
-            rows.append({"seed": seed, "track": track_label(track), "algorithm": label,
-                         "training episodes": len(episodes), "first lap after episodes": "-" if fl is None else fl,
-                         "test steps": row.get("test steps", 0), "total reward": row.get("total reward", float("nan")),
-                         "return (300 steps)": row.get("return (300 steps)", float("nan")),
-                         "return (3000 steps)": row.get("return (3000 steps)", float("nan")),
-                         "lap time (s)": row.get("lap time (s)", float("nan")),
-                         "avg speed (km/h)": row.get("avg speed (km/h)", float("nan")),
-                         "track completed": row.get("track completed", "?")})
-        if reward == "eq7" and seed == 0 and episodes:
-            curves.setdefault(track, {})[algo] = episodes
-        if reward == "eq7" and algo in ("il", "dirl"):
-            for h, col in ((300, "return (300 steps)"), (3000, "return (3000 steps)"),
-                           ("starts", "return (300 steps, random starts)")):
-                r300.setdefault(h, {}).setdefault(track_label(track), {}).setdefault(algo, []).append(
-                    ev.get(col, np.nan))
-    r300m, r3000m, starts_m = ({t: {p: float(np.nanmean(v)) for p, v in d.items() if not np.isnan(v).all()}
-                                for t, d in r300.get(h, {}).items()} for h in (300, 3000, "starts"))
-    plots = []
-    for track, c in curves.items():
-        plots.append(plot_learning_curves(c, out / f"learning_curves_{track_label(track)}.png",
-                                          f"reward eq7, {track_label(track)}"))
-    plots.append(plot_return_300(r300m, out / "il_vs_dirl_return_300.png"))
+def compare_runs(runs: dict, tracks: list[str], seeds: int) -> dict:
+    """The protocol's figures of a `paper` study, per track: the IL baseline of each seed and
+    every policy's per-seed figures against it."""
+    from dirl.learn.evaluate import headroom_captured
 
-    t1 = tracks[0]
-    trajs = {}
-    for algo in ("il", "dirl"):
-        s = results.get((0, t1, algo, "eq7"))
-        if s is not None:
-            ev_path = Path(s["run_dir"]) / "trajectories.npz"
-            if ev_path.is_file():
-                with np.load(ev_path) as z:
-                    trajs[algo] = z[algo if algo in z.files else z.files[0]]
-    if trajs:
-        plots.append(plot_trajectories(dirl.load_track(t1), trajs, out / "trajectories_il_vs_dirl.png"))
-        if "dirl" in trajs:
-            plots.append(plot_speed_map(dirl.load_track(t1), trajs["dirl"], out / "speed_map_dirl.png"))
-    plan_means = {}
-    for (_seed, track), ret in (plans or {}).items():
-        plan_means.setdefault(track_label(track), []).append(ret)
-    claims = paper_claims(results, tracks, lap_eps, r300m, r3000m,
-                          {t: float(np.mean(v)) for t, v in plan_means.items()}, starts_m)
-    cols = ["seed", "track", "algorithm", "training episodes", "first lap after episodes", "test steps",
-            "total reward", "return (300 steps)", "return (3000 steps)", "lap time (s)", "avg speed (km/h)",
-            "track completed"]
-    md = ["# The paper's experiments, measured in dirl", "",
-          f"Tracks: {', '.join(track_label(t) for t in tracks)}; seeds: {seeds}; wall time {wall / 60:.1f} min.", "",
-          *[line for n in notes for line in (n, "")],
-          "## Claims of the paper and what this run measured", "", table(claims, ["claim", "measured", "holds"]), "",
-          "## Test episodes (Table 7 analogue)", "", table(rows, cols), "", "## Figures", ""]
-    md += [f"![{p.stem}]({p.name})" for p in plots]
-    path = out / "experiment.md"
-    path.write_text("\n".join(md) + "\n")
-    save_json(out / "experiment.json", {"rows": rows, "claims": claims, "wall_s": wall})
-    return path
+    out = {}
+    for track in tracks:
+        per = {}
+        for seed in range(seeds):
+            s = runs.get((seed, track, "il"))
+            if s is None:
+                continue
+            il_ev = load_eval(s["run_dir"], track)
+            base = s["baseline"][track]
+            ref = il_ev.get("reference")
+            per[seed] = {"baseline": base, "il": il_ev[base], "reference": ref, "il_rates": {
+                n: e for n, e in il_ev.items() if n == "il" or n.startswith("il@")}}
+            for (sd, t, name), rs in runs.items():
+                if sd == seed and t == track and name != "il":
+                    ev = load_eval(rs["run_dir"], track)
+                    algo = rs["config"]["run"]["algo"]
+                    per[seed][name] = {"final": ev[algo], "best": ev.get(f"{algo}-best"),
+                                       "first_lap_episodes": first_lap_episodes(rs),
+                                       "episodes": (rs.get("rl") or {}).get("episodes", 0)}
+        rows = {}
+        names = sorted({n for d in per.values() for n in d if n not in ("baseline", "il", "reference", "il_rates")},
+                       key=lambda n: (PAPER_ALGOS + ("dirl-eq6",)).index(n) if n in PAPER_ALGOS + ("dirl-eq6",) else 99)
+        for name in names:
+            seeds_ = [sd for sd in per if name in per[sd]]
+            diffs = [per[sd][name]["final"]["test_returns"] - per[sd]["il"]["test_returns"] for sd in seeds_]
+            heads = [headroom_captured(float(per[sd][name]["final"]["test_return"]), float(per[sd]["il"]["test_return"]),
+                                       float(per[sd]["reference"]["test_return"])) for sd in seeds_ if per[sd]["reference"]]
+            rows[name] = {"seeds": seeds_, "paired": _pooled(diffs) if diffs else None,
+                          "headroom": heads, "return": [float(per[sd][name]["final"]["test_return"]) for sd in seeds_],
+                          "failures": [int(per[sd][name]["final"]["test_failures"]) for sd in seeds_],
+                          "il_failures": [int(per[sd]["il"]["test_failures"]) for sd in seeds_],
+                          "line_lap": [bool(per[sd][name]["final"]["start_line_lap"]) for sd in seeds_],
+                          "points": [int(per[sd][name]["final"]["lap_points_lapped"]) for sd in seeds_],
+                          "first_lap_episodes": [per[sd][name]["first_lap_episodes"] for sd in seeds_],
+                          "episodes": [per[sd][name]["episodes"] for sd in seeds_], "per_seed": per}
+        out[track] = {"per_seed": per, "rows": rows}
+    return out
 
 
-def _ratios(means: dict, tracks: list[str]) -> list[tuple[str, float]]:
-    """(track, DIRL / IL) for the tracks with both; NaN where IL's return is not positive (a
-    ratio to it says nothing, and such a track never counts as a claim that holds)."""
-    ratios = []
-    for t in tracks:
-        d = means.get(track_label(t), {})
-        if "il" in d and "dirl" in d:
-            ratios.append((track_label(t), d["dirl"] / d["il"] if d["il"] > 0 else float("nan")))
-    return ratios
+def _mean_sd(xs) -> str:
+    xs = [x for x in xs if x is not None and np.isfinite(x)]
+    if not xs:
+        return "-"
+    return f"{np.mean(xs):,.2f} ± {np.std(xs, ddof=1):,.2f}" if len(xs) > 1 else f"{xs[0]:,.2f}"
 
 
-def paper_claims(results, tracks, lap_eps, r300m, r3000m, plan_means: dict | None = None,
-                 starts_m: dict | None = None) -> list[dict]:
-    """`plan_means`: track -> the IL-steered eq7 plan's 300-step return; `starts_m`: track ->
-    policy -> mean 300-step return from the random starts; both shown beside the 300-step ratios."""
+def paper_claims(cmp: dict, tracks: list[str]) -> list[dict]:
+    """The acceptance claims of the protocol, from `compare_runs`."""
     claims = []
-    for h, means, note in ((300, r300m, ""), (3000, r3000m, " (dirl's longer horizon, not the paper's)")):
-        ratios = _ratios(means, tracks)
-        plan_ratios = _ratios({t: {"il": means[t]["il"], "dirl": plan_means[t]} for t in (plan_means or {})
-                               if "il" in means.get(t, {})}, tracks) if h == 300 else []
-        context = {t: f" (the eq7 plan with IL's steering: {r:.2f}x)" for t, r in plan_ratios}
-        if h == 300:
-            for t, r in _ratios(starts_m or {}, tracks):
-                context[t] = context.get(t, "") + f" (from random starts: {r:.2f}x)"
-        claims.append({"claim": f"DIRL's return over {h} steps is 30-60 % above IL's on each map{note}",
-                       "measured": ", ".join(f"{t}: {r:.2f}x{context.get(t, '')}" for t, r in ratios) or "n/a",
-                       "holds": "yes" if ratios and all(r >= 1.3 for _, r in ratios) else "no"})  # NaN >= 1.3 is False
+    beats, heads, fails_ok, parts = [], [], [], []
+    for t in tracks:
+        r = cmp[t]["rows"].get("dirl")
+        if r is None or r["paired"] is None:
+            parts.append(f"{track_label(t)}: not run")
+            beats.append(False)
+            continue
+        pd_ = r["paired"]
+        beats.append(pd_["ci95"][0] > 0)
+        heads += [float(np.mean(r["headroom"]))] if r["headroom"] else []
+        fails_ok.append(sum(r["failures"]) <= sum(r["il_failures"]))
+        parts.append(f"{track_label(t)}: {_ci(pd_)} over {len(r['seeds'])} seeds (per seed "
+                     + ", ".join(f"{x:+,.0f}" for x in pd_["per_seed"]) + f"); headroom {_mean_sd(r['headroom'])}; "
+                     f"failures {sum(r['failures'])} against IL's {sum(r['il_failures'])}")
+    claims.append({"claim": "DIRL beats IL from the test starts on every track (paired CI above 0), captures >= 0.5 of "
+                            "the headroom on average, and fails from no more starts",
+                   "measured": "; ".join(parts) + (f"; mean headroom {np.mean(heads):.2f}" if heads else ""),
+                   "holds": "yes" if beats and all(beats) and heads and np.mean(heads) >= 0.5 and all(fails_ok) else "no"})
+    done, parts = [], []
+    for t in tracks:
+        r = cmp[t]["rows"].get("dirl")
+        if r is None:
+            continue
+        ok = [line and pts >= 3 for line, pts in zip(r["line_lap"], r["points"], strict=True)]
+        done += ok
+        parts.append(f"{track_label(t)}: " + ", ".join(f"seed {sd}: line {'yes' if ln else 'no'}, {pts}/4 points"
+                                                       for sd, ln, pts in zip(r["seeds"], r["line_lap"], r["points"], strict=True)))
+    claims.append({"claim": "DIRL's final policy laps every track from the start line and from >= 3 of 4 lap points",
+                   "measured": "; ".join(parts) or "n/a", "holds": "yes" if done and all(done) else "no"})
     parts, holds = [], []
     for t in tracks:
-        de = [x for x in lap_eps.get((t, "dirl"), []) if x is not None]
-        dm = float(np.mean(de)) if de else None
-        for base in ("ddpg", "amddpg"):
-            if (t, base) not in lap_eps or (t, "dirl") not in lap_eps:
-                parts.append(f"{track_label(t)}: {base if (t, base) not in lap_eps else 'DIRL'} not run")
+        rows = cmp[t]["rows"]
+        if "dirl" not in rows:
+            continue
+        fmt = lambda xs: "never" if all(x is None for x in xs) else "/".join("-" if x is None else str(x) for x in xs)  # noqa: E731
+        mean = lambda xs: None if any(x is None for x in xs) else float(np.mean(xs))  # noqa: E731
+        dm = mean(rows["dirl"]["first_lap_episodes"])
+        for b in ("ddpg", "amddpg"):
+            if b not in rows:
+                parts.append(f"{track_label(t)}: {b} not run")
                 holds.append(False)
                 continue
-            be = [x for x in lap_eps[(t, base)] if x is not None]
-            bm = float(np.mean(be)) if be else None
-            fmt = lambda m: "never" if m is None else f"{m:g}"  # noqa: E731
-            parts.append(f"{track_label(t)}: DIRL {fmt(dm)} vs {base} {fmt(bm)}")
-            holds.append(dm is not None and (bm is None or dm < 0.5 * bm))
-    claims.append({"claim": "DIRL needs about half the training episodes of DDPG and AMDDPG "
-                            "(episodes before the first greedy test lap)",
-                   "measured": "; ".join(parts), "holds": "yes" if holds and all(holds) else "no"})
-    done, best_done = [], []
-    for (_seed, _track, algo, reward), s in results.items():
-        if algo == "dirl" and reward == "eq7":
-            done.append(_eval_row(s, "dirl").get("track completed") == "yes")
-            best_done.append(_eval_row(s, "dirl-best").get("track completed") == "yes")
-    claims.append({"claim": "DIRL completes every map",
-                   "measured": f"final policies: {sum(done)}/{len(done)} test laps completed; "
-                               f"best test-drive policies: {sum(best_done)}/{len(best_done)}",
-                   "holds": "yes" if done and all(done) else "no"})
-    claims.append(smoothness_claim(results, tracks[0]))
+            bl = rows[b]["first_lap_episodes"]
+            parts.append(f"{track_label(t)}: DIRL {fmt(rows['dirl']['first_lap_episodes'])} vs {b} {fmt(bl)}")
+            holds.append(dm is not None and (all(x is None for x in bl) or (mean(bl) is not None and dm < 0.5 * mean(bl))))
+    claims.append({"claim": "DIRL needs fewer than half the training episodes of DDPG and AMDDPG to a first lap "
+                            "(from the start line, greedy test drives)",
+                   "measured": "; ".join(parts) or "n/a", "holds": "yes" if holds and all(holds) else "no"})
+    claims.append(smoothness_claim(cmp, tracks[0]))
     return claims
 
 
-def smoothness_claim(results, track) -> dict:
+def smoothness_claim(cmp: dict, track: str) -> dict:
+    """eq7 against eq6 (DIRL): speed and |trackPos| in curves, per test start, paired over starts and seeds."""
+    from dirl.learn.evaluate import paired_difference
+
+    per = cmp[track]["per_seed"]
+    seeds = [sd for sd, d in per.items() if "dirl" in d and "dirl-eq6" in d]
+    if not seeds:
+        return {"claim": "reward (7) drives more carefully in curves than (6)", "measured": "n/a", "holds": "no"}
     out = {}
-    for reward in ("eq7", "eq6"):
-        s = results.get((0, track, "dirl", reward))
-        ev = _eval_row(s, "dirl") if s is not None else {}
-        if ev:  # the test drive's curve statistics (dirl.learn.evaluate.zone_stats), from its report row
-            out[reward] = (ev["km/h in curves"], ev["km/h on straights"], ev["abs(trackPos) in curves"])
-    if len(out) < 2:
-        return {"claim": "reward (7) drives smoother than (6)", "measured": "n/a", "holds": "no"}
-    a, b = out["eq7"], out["eq6"]
-    holds = a[0] < b[0] and a[1] > b[1] and a[2] < b[2]
-    return {"claim": "reward (7) drives smoother than (6): slower in curves, faster on straights",
-            "measured": f"eq7: {a[0]:.0f} km/h in curves, {a[1]:.0f} on straights, abs(trackPos) {a[2]:.2f} in curves; "
-                        f"eq6: {b[0]:.0f}, {b[1]:.0f}, {b[2]:.2f}",
+    for key in ("test_speed_curves_kmh", "test_abs_trackpos_curves"):
+        a = np.concatenate([per[sd]["dirl"]["final"][key] for sd in seeds])
+        b = np.concatenate([per[sd]["dirl-eq6"]["final"][key] for sd in seeds])
+        ok = np.isfinite(a) & np.isfinite(b)
+        out[key] = paired_difference(a[ok], b[ok]) if ok.sum() >= 2 else None
+    v, tp = out["test_speed_curves_kmh"], out["test_abs_trackpos_curves"]
+    holds = v is not None and tp is not None and v["ci95"][1] < 0 and tp["ci95"][1] < 0
+    fmt = lambda d, u: "n/a" if d is None else f"{d['mean']:+.{u}f} [{d['ci95'][0]:+.{u}f}, {d['ci95'][1]:+.{u}f}]"  # noqa: E731
+    return {"claim": "reward (7) drives more carefully in curves (d1 <= 10 m) than (6): slower, nearer the axis",
+            "measured": f"DIRL eq7 - eq6 from the test starts, {track_label(track)}: km/h in curves {fmt(v, 1)}, "
+                        f"abs(trackPos) in curves {fmt(tp, 3)}",
             "holds": "yes" if holds else "no"}
 
 
-def _round_logger(what: str):
-    def log(stage: str, st: dict) -> None:
-        if stage == "round_done":
-            print(f"[il] {what} round {st['round']}: {st['labels']} labels, drove {st['eval_distance_m']:.0f} m "
-                  f"({st['eval_failure']}), laps {st['eval_laps']}", flush=True)
-    return log
+def write_experiment_report(out: Path, tracks: list[str], seeds: int, runs: dict, wall: float, notes=()) -> Path:
+    cmp = compare_runs(runs, tracks, seeds)
+    rows = []
+    for t in tracks:
+        per = cmp[t]["per_seed"]
+        for sd, d in per.items():
+            for n, e in d["il_rates"].items():
+                rows.append({"track": track_label(t), "seed": sd, "policy": n + (" (baseline)" if n == d["baseline"] else ""),
+                             "test return": float(e["test_return"]), "against IL": "", "headroom": "",
+                             "failures": f"{e['test_failures']}/{e['test_starts']}",
+                             "laps (line, points)": f"{'yes' if e['start_line_lap'] else 'no'}, {e['lap_points_lapped']}/4",
+                             "first lap after episodes": "", "paper 300-step return": float(e["paper_return_300"])})
+            if d["reference"] is not None:
+                e = d["reference"]
+                rows.append({"track": track_label(t), "seed": sd, "policy": "reference driver",
+                             "test return": float(e["test_return"]), "failures": f"{e['test_failures']}/{e['test_starts']}",
+                             "laps (line, points)": f"{'yes' if e['start_line_lap'] else 'no'}, {e['lap_points_lapped']}/4",
+                             "paper 300-step return": float(e["paper_return_300"])})
+            for n, r in d.items():
+                if n in ("baseline", "il", "reference", "il_rates"):
+                    continue
+                for label, e in ((n, r["final"]), (f"{n} (best.pt)", r["best"])):
+                    if e is None:
+                        continue
+                    from dirl.learn.evaluate import headroom_captured, paired_difference
+
+                    pd_ = paired_difference(e["test_returns"], d["il"]["test_returns"])
+                    rows.append({"track": track_label(t), "seed": sd, "policy": label, "test return": float(e["test_return"]),
+                                 "against IL": _ci(pd_), "headroom": headroom_captured(
+                                     float(e["test_return"]), float(d["il"]["test_return"]),
+                                     float(d["reference"]["test_return"])) if d["reference"] else float("nan"),
+                                 "failures": f"{e['test_failures']}/{e['test_starts']}",
+                                 "laps (line, points)": f"{'yes' if e['start_line_lap'] else 'no'}, {e['lap_points_lapped']}/4",
+                                 "first lap after episodes": "-" if r["first_lap_episodes"] is None else r["first_lap_episodes"],
+                                 "paper 300-step return": float(e["paper_return_300"])})
+    pooled = []
+    for t in tracks:
+        for n, r in cmp[t]["rows"].items():
+            pooled.append({"track": track_label(t), "policy": n, "seeds": len(r["seeds"]),
+                           "test return (mean ± sd over seeds)": _mean_sd(r["return"]),
+                           "against IL, pooled (95% CI)": _ci(r["paired"]) if r["paired"] else "-",
+                           "headroom (mean ± sd)": _mean_sd(r["headroom"]),
+                           "failures (all seeds)": f"{sum(r['failures'])} (IL {sum(r['il_failures'])})",
+                           "line laps": f"{sum(r['line_lap'])}/{len(r['line_lap'])}",
+                           "points lapped": "/".join(map(str, r["points"]))})
+    claims = paper_claims(cmp, tracks)
+    plots = []
+    t1 = tracks[0]
+    s0 = runs.get((0, t1, "dirl"))
+    il0 = runs.get((0, t1, "il"))
+    if s0 is not None and il0 is not None:
+        maps = {}
+        for name, s in ((il0["baseline"][t1], il0), ("dirl", s0)):
+            z = np.load(Path(s["run_dir"]) / "test_trajectories.npz")
+            pol = name if name != "dirl" else s["config"]["run"]["algo"]
+            maps[name] = [z[k] for k in sorted((k for k in z.files if k.startswith(pol + "__")),
+                                               key=lambda k: int(k.rsplit("__", 1)[1]))]
+        from dirl.learn.report import plot_test_starts_map
+
+        class _D:  # the map needs trajectories and where each failed
+            def __init__(self, trajs, failed):
+                self.trajectories, self.failed = trajs, np.asarray(failed, bool)
+        il_e, d_e = load_eval(il0["run_dir"], t1)[il0["baseline"][t1]], load_eval(s0["run_dir"], t1)["dirl"]
+        plots.append(plot_test_starts_map(dirl.load_track(t1), {f"IL ({il0['baseline'][t1]})": _D(maps[il0["baseline"][t1]], il_e["test_failed"]),
+                                                                "DIRL": _D(maps["dirl"], d_e["test_failed"])},
+                                          out / f"test_starts_{track_label(t1)}.png"))
+        clip = Path(s0["run_dir"]) / "camera_dirl.gif"
+        if clip.is_file():
+            import shutil
+
+            shutil.copy(clip, out / "camera_dirl.gif")
+            plots.append(out / "camera_dirl.gif")
+    curves = {}
+    for (sd, t, n), s in runs.items():
+        ep = Path(s["run_dir"]) / "rl" / "episodes.csv"
+        if sd == 0 and ep.is_file() and "eq6" not in n:
+            curves.setdefault(t, {})[n] = read_csv(ep)
+    for t, c in curves.items():
+        plots.append(plot_learning_curves(c, out / f"learning_curves_{track_label(t)}.png", f"reward eq7, {track_label(t)}"))
+    md = ["# The paper's experiments, measured in dirl", "",
+          f"Tracks: {', '.join(track_label(t) for t in tracks)}; {seeds} IL seed(s), one RL run per IL stage and "
+          f"algorithm; wall time {wall / 60:.1f} min.", "",
+          *[line for n in notes for line in (n, "")],
+          "Every figure is from the test starts (32 points per track, `evaluate.TEST_SEED`, the same for every policy, "
+          "24 s each) and the lap drives (start line, 4 lap points). Checkpoints and DAgger rounds were chosen on the "
+          "selection starts (`evaluate.SELECTION_SEED`); nothing was tuned on the test starts. `against IL`: the mean "
+          "per-start difference to the IL baseline of the same seed (the better of its two control rates), with a "
+          "bootstrap 95% CI; pooled over seeds: each start's difference averaged over the seeds, bootstrapped over "
+          "starts. `headroom`: (R - R_IL) / (R_reference - R_IL). The paper's 300-step return from the start line is "
+          "shown as context: it measures one stretch of one track.", "",
+          "## Claims", "", table(claims, ["claim", "measured", "holds"]), "",
+          "## Over the seeds", "", table(pooled, list(pooled[0]) if pooled else []), "",
+          "## Every policy", "", table(rows, ["track", "seed", "policy", "test return", "against IL", "headroom", "failures",
+                                              "laps (line, points)", "first lap after episodes", "paper 300-step return"]),
+          "", "## Figures", ""]
+    md += [f"![{p.stem}]({p.name})" for p in plots]
+    path = out / "experiment.md"
+    path.write_text("\n".join(md) + "\n")
+    save_json(out / "experiment.json", {"rows": rows, "pooled": pooled, "claims": claims, "wall_s": wall})
+    return path
 
 
 def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path,
                  methods: tuple[str, ...] = ("dagger", "bc"), **il_options) -> Path:
     from dirl.learn.dagger import run_dagger
+    from dirl.learn.evaluate import evaluate_policy, net_policy, paired_difference
     from dirl.learn.report import write_csv
 
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    rows = []
+    rows, evs = [], {}
     for seed in range(seeds):
         for track in tracks:
             for method, beta0, decay in (("dagger", 0.5, 0.5), ("bc", 1.0, 1.0)):
@@ -376,39 +433,54 @@ def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path,
                 res = run_dagger(cfg, out / f"{track_label(track)}__{method}__{seed}",
                                  progress=_round_logger(f"{track_label(track)} {method}"))
                 write_csv(out / f"{track_label(track)}__{method}__{seed}" / "rounds.csv", res["rounds"])
+                ev = evaluate_policy(net_policy(res["net"]), track, method, reward=cfg.run.reward, starts=cfg.eval.starts,
+                                     seconds=cfg.eval.seconds, image_size=cfg.run.image_size, lap_steps=cfg.eval.steps)
+                evs[(seed, track, method)] = ev
+                sm = ev.summary()
                 sel = next(r for r in res["rounds"] if r["selected"])
-                last = res["rounds"][-1]
-                rows.append({"track": track_label(track), "method": method, "seed": seed,
-                             "labels": last["labels"], "selected round": sel["round"],
-                             "distance (m)": sel["eval_distance_m"], "laps": sel["eval_laps"],
-                             "lap time (s)": sel["eval_lap_time_s"] or "-",
-                             "avg speed (km/h)": sel["eval_avg_speed_kmh"],
-                             "mean abs(trackPos)": sel["eval_mean_abs_trackpos"],
-                             "distance per round (m)": " / ".join(f"{r['eval_distance_m']:.0f}" for r in res["rounds"]),
+                rows.append({"track": track_label(track), "method": method, "seed": seed, "labels": res["rounds"][-1]["labels"],
+                             "selected round": sel["round"], "test return": sm["test_return"],
+                             "test starts completed": f"{sm['test_starts'] - sm['test_failures']}/{sm['test_starts']}",
+                             "distance before failure (m)": sm["distance_before_failure_m"],
+                             "laps (line, points)": f"{'yes' if sm['start_line_lap'] else 'no'}, {sm['lap_points_lapped']}/4",
                              "wall (s)": time.perf_counter() - t1})
                 save_json(out / "il.json", {"rows": rows})
     wall = time.perf_counter() - t0
-    cols = ["track", "method", "seed", "labels", "selected round", "distance (m)", "laps", "lap time (s)",
-            "avg speed (km/h)", "mean abs(trackPos)", "distance per round (m)", "wall (s)"]
     wins = []
     for seed in range(seeds):
         for track in tracks:
-            d = {r["method"]: r for r in rows if r["track"] == track_label(track) and r["seed"] == seed}
-            if len(d) < 2:
+            a, b = evs.get((seed, track, "dagger")), evs.get((seed, track, "bc"))
+            if a is None or b is None:
                 continue
-            key = lambda r: (r["laps"], r["distance (m)"])  # noqa: E731
-            wins.append((track_label(track), seed, key(d["dagger"]) > key(d["bc"])))
+            pd_ = paired_difference(a.returns, b.returns)
+            wins.append({"track": track_label(track), "seed": seed,
+                         "completed (DAgger, BC)": f"{int((~a.test.failed).sum())}, {int((~b.test.failed).sum())}",
+                         "DAgger - BC return": _ci(pd_),
+                         "DAgger completes more": "yes" if (~a.test.failed).sum() > (~b.test.failed).sum() else "no"})
+    cols = ["track", "method", "seed", "labels", "selected round", "test return", "test starts completed",
+            "distance before failure (m)", "laps (line, points)", "wall (s)"]
     md = ["# DAgger against behavioural cloning, the same labels", "",
           f"Tracks: {', '.join(track_label(t) for t in tracks)}; seeds: {seeds}; wall time {wall / 60:.1f} min. "
           "Each round adds the same number of expert labels; BC's rounds are driven by the expert "
-          "(beta = 1), DAgger's by the learner with probability 1 - beta. Distance before the first failure "
-          "of a test drive from the start line (at most one lap), for the round each method selected.", "",
-          table(rows, cols), "",
-          f"DAgger went further than BC on {sum(w for *_, w in wins)} of {len(wins)} (track, seed) pairs: "
-          + ", ".join(f"{t} (seed {s}): {'DAgger' if w else 'BC'}" for t, s, w in wins) + "."]
+          "(beta = 1), DAgger's by the learner with probability 1 - beta. The round kept was chosen on the selection "
+          "starts; the figures are from the test starts (24 s each; a start is completed when its drive does not fail) "
+          "and the lap drives. Nothing was tuned on the test starts.", "",
+          table(rows, cols), "", "## Paired, DAgger against BC", "",
+          table(wins, ["track", "seed", "completed (DAgger, BC)", "DAgger - BC return", "DAgger completes more"]), "",
+          f"DAgger completed more test starts than BC on {sum(w['DAgger completes more'] == 'yes' for w in wins)} of "
+          f"{len(wins)} (track, seed) pairs."]
     path = out / "il.md"
     path.write_text("\n".join(md) + "\n")
     return path
+
+
+def _round_logger(what: str):
+    def log(stage: str, st: dict) -> None:
+        if stage == "round_done":
+            print(f"[il] {what} round {st['round']}: {st['labels']} labels, selection return "
+                  f"{st['eval_selection_return']:.0f}, {st['eval_selection_failures']} failures; start line "
+                  f"{st['eval_distance_m']:.0f} m ({st['eval_failure']}), laps {st['eval_laps']}", flush=True)
+    return log
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -416,7 +488,7 @@ def main(argv: list[str] | None = None) -> None:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("experiment", choices=["paper", "il"])
     p.add_argument("--quick", action="store_true", help="tiny budgets (a few minutes; CI runs this)")
-    p.add_argument("--seeds", type=int, default=1)
+    p.add_argument("--seeds", type=int, default=3, help="IL seeds per track (paper), seeds (il)")
     p.add_argument("--tracks", default="", help="comma-separated tracks (default: g-track-1 or dirl-speedway, dirl-technical, dirl-spirals)")
     p.add_argument("--steps", type=int, default=0, help=f"paper: RL env steps per run (default {PAPER_STEPS:,}; --quick: a few hundred)")
     p.add_argument("--methods", default="dagger,bc", help="il: dagger, bc or both")
@@ -425,8 +497,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--algos", default=",".join(PAPER_ALGOS), help="paper: the RL algorithms to run besides IL")
     p.add_argument("--il-from", default="", help="paper: reuse the IL stages of an `il` experiment folder "
                    "(<dir>/<track>__dagger__<seed>/il.pt) where they exist")
-    p.add_argument("--dirl-config", default="", help="paper: dirl.train settings (.toml/.yaml) for the DIRL runs; "
-                   "action_repeat and the il_ settings go to every run")
+    p.add_argument("--config", default="", help="paper: dirl.train settings (.toml/.yaml) for every run "
+                   "(rl.il_anchor* act on DIRL only)")
     p.add_argument("--out", default="", help="output folder (default runs/experiments/paper__<timestamp>)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
     a = p.parse_args(argv)
@@ -446,7 +518,7 @@ def main(argv: list[str] | None = None) -> None:
         if unknown := [x for x in algos if x not in PAPER_ALGOS]:
             p.error(f"--algos: unknown {', '.join(unknown)}; expected some of {', '.join(PAPER_ALGOS)}")
         steps = a.steps or (None if a.quick else PAPER_STEPS)
-        path = run_paper(tracks, a.seeds, a.quick, out, steps, a.progress, a.il_from, algos, a.dirl_config)
+        path = run_paper(tracks, a.seeds, a.quick, out, steps, a.progress, a.il_from, algos, a.config)
     print(f"[dirl] experiment report: {path}")
 
 

@@ -63,20 +63,18 @@ def il_stage(cfg: TrainConfig, run: Path, bar: Bar):
     return res["net"], res["rounds"]
 
 
-def test_score(test: dict) -> tuple[bool, float]:
-    """How test drives rank for best.pt: a completed lap first, then the 3000-step return."""
-    return (test["laps"] >= 1, test["return_3000"])
+def drive_test(cfg: TrainConfig, policy) -> dict:
+    """A test drive during training (`evaluate.training_test`): the start line and the selection starts."""
+    from dirl.learn.evaluate import training_test
 
-
-def drive_test(cfg: TrainConfig, policy, track: str | None = None) -> dict:
-    from dirl.learn.evaluate import start_line_drive
-
-    return start_line_drive(policy, track or cfg.run.track, cfg.run.reward, cfg.eval.steps, cfg.rl.action_repeat,
-                      cfg.run.image_size)
+    return training_test(policy, cfg.run.track, reward=cfg.run.reward, action_repeat=cfg.rl.action_repeat,
+                         starts=cfg.eval.selection_starts, seconds=cfg.eval.seconds, line_steps=cfg.eval.steps,
+                         image_size=cfg.run.image_size)
 
 
 def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     import dirl
+    from dirl.learn.evaluate import selection_score
     from dirl.learn.report import write_csv
     from dirl.learn.rl.loop import Hooks, make_state, train_rl
     from dirl.learn.storage import load_generation, save_checkpoint, save_generation
@@ -98,7 +96,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
         tb = SummaryWriter(str(run / "tb"))
     except Exception as e:  # tensorboard missing: CSV logs only
         bar.log(f"[rl] no TensorBoard logs ({e})")
-    best = [max((test_score(t) for t in st.tests), default=None)]
+    best = [max((selection_score(t) for t in st.tests), default=None)]
 
     def state_dict() -> dict:
         col = st.collector
@@ -110,10 +108,11 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
         save_generation(rl, state_dict(), st.ring.save)
 
     def evaluate(learner) -> dict:
-        """A greedy test drive; the best so far is kept in best.pt (learner's thread: the weights are those tested)."""
+        """A greedy test drive; the best so far on the selection starts is kept in best.pt
+        (learner's thread: the weights are those tested)."""
         ev = {k: v for k, v in drive_test(cfg, learner.policy()).items() if k != "trajectory"}
-        if best[0] is None or test_score(ev) > best[0]:
-            best[0] = test_score(ev)
+        if best[0] is None or selection_score(ev) > best[0]:
+            best[0] = selection_score(ev)
             save_checkpoint(rl / "best.pt", {**state_dict(), "test": ev})
         bar("test", {"env_steps": st.collector.steps, "episodes": len(st.collector.episodes), **ev})
         return ev
@@ -173,23 +172,33 @@ def load_run(run: Path, checkpoint: Path | None = None):
 
 
 def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar) -> dict:
-    """Each policy's test drive from the start line and, with `eval.starts`, its drives from
-    that many random points (300 actions each, `evaluate.TEST_SEED`): `return_300_starts`
-    (mean, each drive counted up to its failure) and `fails_starts`."""
-    from dirl.learn.evaluate import TEST_SEED, from_starts
+    """The evaluation protocol on the training track and `eval.tracks`: each policy of
+    `policies` (name -> (act, action repeat)) and, with `eval.reference`, the reference driver
+    (searched on the selection starts) from the test starts and on the lap drives; then each
+    policy's paired difference to the baseline (the better of the IL policy's rates on the
+    test starts) and the headroom it captures. Returns track -> {"evals", "rows", "baseline",
+    "reference"}."""
+    from dirl.learn.evaluate import compare, evaluate_policy
+    from dirl.learn.yardstick import reference_policy, search_reference
 
-    results = {}
+    out = {}
     for t in (cfg.run.track, *cfg.eval.tracks):
-        for name, pol in policies.items():
+        kw = dict(reward=cfg.run.reward, starts=cfg.eval.starts, seconds=cfg.eval.seconds, image_size=cfg.run.image_size,
+                  lap_steps=cfg.eval.steps)
+        evals, ref = {}, None
+        for name, (act, k) in policies.items():
             bar.log(f"[eval] {name} on {t}")
-            ev = drive_test(cfg, pol, t)
-            if cfg.eval.starts:
-                d = from_starts(pol, t, cfg.eval.starts, TEST_SEED, 300, cfg.run.reward, cfg.rl.action_repeat,
-                                cfg.run.image_size)
-                ev |= {"return_300_starts": float(d.returns[300].mean()), "fails_starts": int(d.failed.sum()),
-                       "returns_300_starts": d.returns[300].tolist()}
-            results[(t, name)] = ev
-    return results
+            evals[name] = evaluate_policy(act, t, name, action_repeat=k, **kw)
+        if cfg.eval.reference:
+            bar.log(f"[eval] reference driver search on {t}")
+            ref, _ = search_reference(t, cfg.run.reward, max(cfg.eval.selection_starts, 2), cfg.eval.seconds)
+            evals["reference"] = evaluate_policy(reference_policy(ref), t, "reference", image=False,
+                                                 expert_speed=ref["expert_speed"], **kw)
+        ils = [n for n in evals if n == "il" or n.startswith("il@")]
+        baseline = max(ils, key=lambda n: evals[n].returns.mean()) if ils else next(iter(evals))
+        out[t] = {"evals": evals, "rows": compare(evals, baseline, "reference" if ref else None),
+                  "baseline": baseline, "reference": ref}
+    return out
 
 
 def first_lap_test(tests: list[dict]) -> dict | None:
@@ -202,7 +211,7 @@ def run(cfg: TrainConfig, resume: str = "") -> dict:
 
     from dirl.learn.evaluate import net_policy
     from dirl.learn.nets import pick_device
-    from dirl.learn.report import write_report
+    from dirl.learn.report import camera_clip, write_report
 
     torch.set_num_threads(max(1, os.cpu_count() or 1))
     bar = Bar(cfg.run.progress)
@@ -216,8 +225,11 @@ def run(cfg: TrainConfig, resume: str = "") -> dict:
     wall["il"] = time.perf_counter() - t0
     device = pick_device(cfg.run.device)
     policies, rl_res = {}, None
+    k = cfg.rl.action_repeat
     if il_net is not None and (cfg.eval.il or cfg.run.algo in ("il", "dagger")):
-        policies["il"] = net_policy(il_net.to(device), device)
+        policies["il"] = (net_policy(il_net.to(device), device), 1)  # the rate of its labels
+        if k > 1:
+            policies[f"il@k{k}"] = (policies["il"][0], k)
     if cfg.run.algo in RL_ALGOS:
         t1 = time.perf_counter()
         rl_res, interrupted = rl_stage(cfg, run_dir, il_net, bar)
@@ -225,19 +237,24 @@ def run(cfg: TrainConfig, resume: str = "") -> dict:
         if interrupted:
             bar.log(f"[dirl] interrupted: checkpoint written; continue with --resume {run_dir}")
             raise SystemExit(130)
-        policies[cfg.run.algo] = rl_res["learner"].policy()
+        policies[cfg.run.algo] = (rl_res["learner"].policy(), k)
         if (run_dir / "rl" / "best.pt").is_file():
-            policies[f"{cfg.run.algo}-best"] = load_learner(cfg, il_net, run_dir / "rl" / "best.pt", device).policy()
+            policies[f"{cfg.run.algo}-best"] = (load_learner(cfg, il_net, run_dir / "rl" / "best.pt", device).policy(), k)
     t2 = time.perf_counter()
     evals = evaluate_stage(cfg, policies, bar)
+    main = cfg.run.algo if cfg.run.algo in policies else next(iter(policies))
+    clip = camera_clip(policies[main][0], cfg.run.track, run_dir / f"camera_{main}.gif", policies[main][1],
+                       cfg.run.image_size)
     wall["evaluation"] = time.perf_counter() - t2
     wall["total"] = time.perf_counter() - t0
-    summary = write_report(cfg, run_dir, il_rounds, rl_res, evals, wall, first_lap_test)
+    summary = write_report(cfg, run_dir, il_rounds, rl_res, evals, wall, first_lap_test, clip)
     bar.log(f"[dirl] report: {run_dir / 'report.md'}")
     for r in summary["evaluation"]:
-        bar.log(f"  {r['policy']:>14} on {r['track']}: return {r['total reward']:.0f} "
-                f"(300 steps: {r['return (300 steps)']:.0f}), {r['distance (m)']:.0f} m, "
-                f"{r['avg speed (km/h)']:.0f} km/h, completed: {r['track completed']}")
+        vs = (f", {r['paired_mean']:+.0f} [{r['paired_ci95'][0]:+.0f}, {r['paired_ci95'][1]:+.0f}] against {r['vs']}"
+              if "vs" in r else "")
+        bar.log(f"  {r['policy']:>14} on {r['track']}: {cfg.eval.seconds:g} s return {r['test_return']:.0f} from "
+                f"{r['test_starts']} test starts{vs}, {r['test_failures']} failures; laps from the start line: "
+                f"{'yes' if r['start_line_lap'] else 'no'}, from {r['lap_points_lapped']}/{r['lap_points']} points")
     bar.log(f"  total time {wall['total']:.0f} s")
     summary["run_dir"] = str(run_dir)
     return summary

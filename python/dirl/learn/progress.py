@@ -15,15 +15,15 @@ class Bar:
 
     def __call__(self, stage: str, s: dict) -> None:
         if stage == "test":
-            self.log(f"[rl] test drive after {s['env_steps']} env steps ({s['episodes']} episodes): "
-                     f"{s['distance_m']:.0f} m ({s['failure']}), laps {s['laps']}, "
-                     f"return {s['return_300']:.0f} (300 steps) / {s.get('return_3000', float('nan')):.0f} (3000)")
+            self.log(f"[rl] test drive after {s['env_steps']} env steps ({s['episodes']} episodes): selection return "
+                     f"{s['selection_return']:.0f}, {s['selection_failures']} failures; start line "
+                     f"{s['distance_m']:.0f} m ({s['failure']}), laps {s['laps']}")
             return
         if stage in ("round", "round_done"):
             if stage == "round_done":
-                self.log(f"[il] round {s['round']}: {s['labels']} labels, loss {s['loss']:.4f}, "
-                         f"drove {s['eval_distance_m']:.0f} m ({s['eval_failure']}), laps {s['eval_laps']}, "
-                         f"mean |trackPos| {s['eval_mean_abs_trackpos']:.2f}")
+                self.log(f"[il] round {s['round']}: {s['labels']} labels, loss {s['loss']:.4f}, selection return "
+                         f"{s['eval_selection_return']:.0f}, {s['eval_selection_failures']} failures; start line "
+                         f"{s['eval_distance_m']:.0f} m ({s['eval_failure']}), laps {s['eval_laps']}")
             return
         if not self.enabled:
             return

@@ -1,10 +1,10 @@
-"""Plots (PNG, matplotlib) and the markdown report of a run folder.
+"""Plots (PNG, matplotlib), the camera clip (GIF) and the markdown report of a run folder.
 
 - `learning_curve.png`: average reward per episode against episodes (the paper's Figure 11),
   one line per algorithm.
-- `return_300.png`: IL against DIRL, return over the first 300 steps, per track (Figure 12).
-- `trajectories.png`: the driven paths over an overhead map of the track (Figure 13).
-- `speed_map.png`: speed along the lap, coloured on the map.
+- `test_starts_map.png`: overhead maps of the IL baseline and the trained policy from the test
+  starts, coloured by speed, with a cross where a drive failed.
+- `camera_<policy>.gif`: what the trained policy's camera sees from the start line.
 """
 from __future__ import annotations
 
@@ -158,73 +158,144 @@ def save_json(path: Path, obj) -> None:
     Path(path).write_text(json.dumps(obj, indent=2, default=conv))
 
 
-def write_report(cfg, run: Path, il_rounds, rl_res, evals, wall: dict, first_lap_test) -> dict:
-    """A run folder's summary.json, eval.json, trajectories.npz, report.md and plots."""
+def plot_test_starts_map(track: dirl.Track, drives: dict, path: Path) -> Path:
+    """drives: policy -> `evaluate.Drives` with trajectories; one map per policy, each drive
+    coloured by speed (km/h), a red cross where it failed, a dot where it started."""
+    names = [n for n, d in drives.items() if d.trajectories]
+    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 5.2), squeeze=False)
+    vmax = max((float(t[:, 2].max()) for d in drives.values() for t in d.trajectories if len(t)), default=1.0)
+    for ax, name in zip(axes[0], names, strict=True):
+        d = drives[name]
+        _track_outline(ax, track)
+        sc = None
+        for i, t in enumerate(d.trajectories):
+            if len(t):
+                sc = ax.scatter(t[:, 0], t[:, 1], c=t[:, 2], s=1.5, cmap="viridis", vmin=0, vmax=vmax)
+                ax.plot(t[0, 0], t[0, 1], "o", ms=2.5, color="k")
+                if d.failed[i]:
+                    ax.plot(t[-1, 0], t[-1, 1], "x", ms=7, mew=2, color="red")
+        ax.set_aspect("equal")
+        ax.set_title(f"{name}: {int(d.failed.sum())} of {len(d.failed)} test starts failed")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        if sc is not None:
+            fig.colorbar(sc, ax=ax, label="speed (km/h)", shrink=0.8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def camera_clip(act, track, path: Path, action_repeat: int = 1, image_size=(64, 64), seconds: float = 16.0,
+                every_s: float = 0.1) -> Path:
+    """A GIF of the camera images a policy drives on from the start line, `seconds` long."""
+    from dirl.learn.evaluate import CONTROL_DT, actions_in, rollout
+    from dirl.view import save_gif
+
+    every = max(1, round(every_s / (CONTROL_DT * action_repeat)))
+    frames = []
+
+    def keep(t, obs, env):
+        if (t - 1) % every == 0:
+            frames.append(obs["image"][0].transpose(1, 2, 0).copy())
+    rollout(track, act, steps=actions_in(seconds, action_repeat), action_repeat=action_repeat, laps=None, horizons=(),
+            image_size=image_size, record=False, on_step=keep)
+    save_gif(frames, path, 3, max(1, round(1 / every_s)))
+    return path
+
+
+def _fmt_ci(r: dict) -> str:
+    if "paired_mean" not in r:
+        return "(baseline)" if "vs" not in r else ""
+    lo, hi = r["paired_ci95"]
+    return f"{r['paired_mean']:+,.0f} [{lo:+,.0f}, {hi:+,.0f}]"
+
+
+def evaluation_rows(track: str, res: dict) -> list[dict]:
+    """The report's rows of one track's `pipeline.evaluate_stage` result."""
+    rows = []
+    for r in res["rows"]:
+        rows.append({"track": track, **r, "against baseline": _fmt_ci(r) if r["policy"] != res["baseline"] else "(baseline)",
+                     "headroom": r.get("headroom_captured", float("nan")),
+                     "failures": f"{r['test_failures']}/{r['test_starts']}",
+                     "laps (line, points)": f"{'yes' if r['start_line_lap'] else 'no'}, {r['lap_points_lapped']}/{r['lap_points']}"})
+    return rows
+
+
+def write_report(cfg, run: Path, il_rounds, rl_res, evals, wall: dict, first_lap_test, clip: Path | None = None) -> dict:
+    """A run folder's summary.json, eval.json, report.md and plots; `evals`: the result of
+    `pipeline.evaluate_stage`; `clip`: a camera clip to show."""
     from dirl.learn.config import to_dict
 
     algo, track_name = cfg.run.algo, cfg.run.track
-    rows = []
-    for (t, name), ev in evals.items():
-        rows.append({"track": t, "policy": name, "training episodes": len(rl_res["episodes"]) if (rl_res and name != "il") else 0,
-                     "test steps": ev["steps"], "total reward": ev["return"], "return (300 steps)": ev["return_300"],
-                     "return (3000 steps)": ev["return_3000"],
-                     "return (300 steps, random starts)": ev.get("return_300_starts", float("nan")),
-                     "failures (random starts)": ev.get("fails_starts", 0),
-                     "distance (m)": ev["distance_m"], "lap time (s)": ev["lap_time_s"],
-                     "avg speed (km/h)": ev["avg_speed_kmh"], "mean abs(trackPos)": ev["mean_abs_trackpos"],
-                     "km/h in curves": ev["speed_curves_kmh"], "km/h on straights": ev["speed_straights_kmh"],
-                     "abs(trackPos) in curves": ev["abs_trackpos_curves"],
-                     "track completed": "yes" if ev["laps"] >= 1 else f"no ({ev['failure']})"})
+    rows = [r for t, res in evals.items() for r in evaluation_rows(t, res)]
     plots = []
     if rl_res:
         plots.append(plot_learning_curves({algo: rl_res["episodes"]}, run / "learning_curve.png",
                                           f"{algo} on {track_name}, reward {cfg.run.reward}"))
-    r300: dict = {}
-    for (t, name), ev in evals.items():
-        r300.setdefault(t, {})[name] = ev["return_300"]
-    plots.append(plot_return_300(r300, run / "return_300.png"))
     track = dirl.load_track(track_name)
-    trajs = {name: ev["trajectory"] for (t, name), ev in evals.items() if t == track_name}
-    plots.append(plot_trajectories(track, trajs, run / "trajectories.png"))
-    main = trajs.get(algo) if algo in trajs else next(iter(trajs.values()))
-    plots.append(plot_speed_map(track, main, run / "speed_map.png"))
+    res = evals[track_name]
+    main = algo if algo in res["evals"] else res["baseline"]
+    shown = {n: res["evals"][n].test for n in dict.fromkeys([res["baseline"], main])}
+    plots.append(plot_test_starts_map(track, shown, run / "test_starts_map.png"))
     summary = {"config": to_dict(cfg), "evaluation": rows, "timing_s": wall, "il_rounds": il_rounds,
+               "reference": {t: r["reference"] for t, r in evals.items()},
+               "baseline": {t: r["baseline"] for t, r in evals.items()},
                "rl": None if not rl_res else {"env_steps": rl_res["env_steps"], "episodes": len(rl_res["episodes"]),
                                                "env_steps_per_s": rl_res["env_steps_per_s"], "wall_s": rl_res["wall_s"],
                                                "updates": rl_res["num_updates"],
                                                "first_lap_test": first_lap_test(rl_res["evals"]), "tests": rl_res["evals"]}}
     save_json(run / "summary.json", summary)
-    np.savez(run / "trajectories.npz", **trajs)
-    save_json(run / "eval.json", {f"{t}|{n}": {k: v for k, v in ev.items() if k != "trajectory"} for (t, n), ev in evals.items()})
-    cols = ["track", "policy", "training episodes", "test steps", "total reward", "return (300 steps)",
-            "return (3000 steps)", *(["return (300 steps, random starts)", "failures (random starts)"] if cfg.eval.starts else []),
-            "distance (m)", "lap time (s)", "avg speed (km/h)", "mean abs(trackPos)",
-            "km/h in curves", "km/h on straights", "abs(trackPos) in curves", "track completed"]
+    save_json(run / "eval.json", {f"{t}|{n}": {"test_returns": ev.returns, "test_failed": ev.test.failed,
+                                               "test_distance_m": ev.test.distance_m, "lap_laps": ev.laps.laps,
+                                               **{f"test_{k}": v for k, v in ev.per_start_zones().items()},
+                                               **ev.summary()}
+                                  for t, r in evals.items() for n, ev in r["evals"].items()})
+    np.savez(run / "test_trajectories.npz", **{f"{n}__{i}": t for n, ev in res["evals"].items() if n != "reference"
+                                               for i, t in enumerate(ev.test.trajectories)})
     k = cfg.rl.action_repeat
+    h = cfg.eval.seconds
     md = [f"# {algo} on {track_name} (reward {cfg.run.reward}, seed {cfg.run.seed})", ""]
     if k > 1:
-        md += [f"Action repeat {k}: a step is one action held for {k} x 20 ms; "
-               "every step count and the 300- and 3000-step returns count actions.", ""]
-    md += ["## Test episodes (the paper's Table 7)", "", table(rows, cols), ""]
-    if cfg.eval.starts:
-        md += [f"Random starts: the mean 300-step return of {cfg.eval.starts} drives from random points of the track "
-               "(on the axis, at rest; the same points for every run), each counted up to its failure; every other "
-               "figure is the one test drive from the start line.", ""]
+        md += [f"Action repeat {k}: an RL action is held for {k} x 20 ms. The IL policy is driven at its labels' "
+               f"20 ms (`il`) and at the run's rate (`il@k{k}`); the better of the two on the test starts is the baseline.", ""]
+    cols = ["track", "policy", "action_repeat", "test_return", "test_return_sd", "against baseline", "headroom",
+            "failures", "distance_before_failure_m", "laps (line, points)", "lap_time_s", "km/h in curves",
+            "abs(trackPos) in curves", "paper_return_300"]
+    for r in rows:
+        r["km/h in curves"], r["abs(trackPos) in curves"] = r["speed_curves_kmh"], r["abs_trackpos_curves"]
+    md += ["## Evaluation", "", table(rows, cols), "",
+           f"Each policy drives from the same {cfg.eval.starts} test starts (points of the track drawn with "
+           f"`evaluate.TEST_SEED`, on the axis, at rest), {h:g} s each, counted up to a failure. `test_return`: their "
+           f"mean return (sd across starts); `against baseline`: the mean of the per-start differences to the baseline "
+           f"with a bootstrap 95% CI; `headroom`: (R - R_baseline) / (R_reference - R_baseline), the reference driver "
+           f"being the best of a fixed family of hand-written drivers searched on the selection starts "
+           f"(`dirl.learn.yardstick`). `laps`: a lap from the start line, and from the 4 lap points (1/8, 3/8, 5/8, "
+           f"7/8 of the lap). Checkpoints (best.pt) and DAgger rounds were chosen on another set of starts "
+           f"(`evaluate.SELECTION_SEED`); nothing was chosen or tuned on the test starts.", "",
+           "`paper_return_300`: the paper's own measure, the return over the first 300 actions from the start line; "
+           "it is one stretch of one track (a standing start and the first straight), so it is context, not the "
+           "verdict.", ""]
     if il_rounds:
-        md += ["## IL rounds (DAgger)", "", table(il_rounds, ["round", "beta", "labels", "loss", "eval_distance_m",
-                                                               "eval_laps", "eval_lap_time_s", "eval_return_300",
-                                                               "eval_failure", "selected"]), "",
-               "The IL policy used afterwards is the selected round's (a lap first, then the shorter lap time or the "
-               "longer distance, then the 300-step return).", ""]
+        md += ["## IL rounds (DAgger)", "", table(il_rounds, ["round", "beta", "labels", "loss", "eval_selection_return",
+                                                               "eval_selection_failures", "eval_distance_m", "eval_laps",
+                                                               "eval_lap_time_s", "eval_failure", "selected"]), "",
+               "The round kept is the one with the fewest failures from the selection starts, then the higher mean "
+               "return over them (`evaluate.selection_score`).", ""]
     if rl_res:
         fl = first_lap_test(rl_res["evals"])
         md += [f"RL: {rl_res['env_steps']} env steps, {len(rl_res['episodes'])} episodes, {rl_res['num_updates']} updates, "
                f"{rl_res['env_steps_per_s']:.0f} env steps/s including learning (test drives excluded, "
-               f"{rl_res['eval_s']:.0f} s). First completed lap of a greedy test drive: "
+               f"{rl_res['eval_s']:.0f} s). First completed lap of a greedy test drive from the start line: "
                + (f"after {fl['episodes']} training episodes ({fl['env_steps']} env steps)." if fl else "none."), "",
                "## Greedy test drives during training", "",
-               table(rl_res["evals"], ["env_steps", "episodes", "distance_m", "laps", "lap_time_s", "return_300",
-                                       "return_3000", "avg_speed_kmh", "failure"]), ""]
+               f"From the start line and from {cfg.eval.selection_starts} selection starts; `{algo}-best` (rl/best.pt) is "
+               "the test with the fewest selection failures, then the highest selection return.", "",
+               table(rl_res["evals"], ["env_steps", "episodes", "selection_return", "selection_failures", "distance_m",
+                                       "laps", "lap_time_s", "return_300", "failure"]), ""]
+    if clip is not None:
+        md += ["## Camera", "", f"The camera of `{clip.stem.removeprefix('camera_')}` from the start line:", "",
+               f"![camera]({clip.name})", ""]
     md += ["## Timing", "", table([{"stage": s, "seconds": v} for s, v in wall.items()], ["stage", "seconds"]), ""]
     md += ["## Plots", ""] + [f"![{p.stem}]({p.name})" for p in plots]
     (run / "report.md").write_text("\n".join(md) + "\n")

@@ -9,6 +9,12 @@ The speed target at distance d1 (m) to the next curve is the speed from which br
 threshold): `v = sqrt((curve_speed / 3.6)^2 + 2 decel (d1 - 10)) * 3.6`, and `curve_speed` in
 the curve. The throttle is full more than 1 km/h below the target and eases off above it; the
 brake grows with the excess above target + 1 km/h.
+
+The reference driver of a track and reward (`search_reference`) is the best of a documented
+family (`candidates()`): the expert alone at speed scales 0.7 and 1.0, and the plan at curve
+speeds 40-70 km/h and braking 5 or 8 m/s^2 with either expert's steering: 18 drivers, ranked by
+fewer failures then the mean return from the selection starts (never the test starts). It is a
+yardstick, not a bound: a learned policy may beat it.
 """
 from __future__ import annotations
 
@@ -27,20 +33,21 @@ def target_speed(d1: float, curve_speed: float = 50.0, decel: float = 8.0) -> fl
 
 
 def eq7_driver_actions(env: dirl.VecEnv, sensors: np.ndarray, curve_speed: float | np.ndarray = 50.0,
-                       decel: float = 8.0, steering: np.ndarray | None = None) -> np.ndarray:
+                       decel: float | np.ndarray = 8.0, steering: np.ndarray | None = None) -> np.ndarray:
     """(N, 3) actions for the cars of `env` whose sensors are `sensors` (N, S): the expert's
-    steering (or `steering`, (N,)) with the planned throttle and brake; `curve_speed` is one
-    for all cars or one per car, (N,)."""
+    steering (or `steering`, (N,)) with the planned throttle and brake; `curve_speed` and
+    `decel` are one for all cars or one per car, (N,)."""
     names = env.sensor_names
-    v, d1 = sensors[:, names.index("speedX")], sensors[:, names.index("d1")]
+    v, d1 = sensors[:, names.index("speedX")].astype(np.float64), sensors[:, names.index("d1")].astype(np.float64)
     a = env.expert_actions()
     if steering is not None:
         a[:, 0] = steering
-    curve_speeds = np.broadcast_to(np.asarray(curve_speed, np.float64), (len(a),))
-    for i in range(len(a)):
-        target = target_speed(float(d1[i]), float(curve_speeds[i]), decel)
-        a[i, 1] = 1.0 if v[i] < target - 1 else max(0.0, 0.3 - 0.1 * (v[i] - target))
-        a[i, 2] = 0.0 if v[i] < target + 1 else min(1.0, 0.1 * (v[i] - target))
+    cs = np.broadcast_to(np.asarray(curve_speed, np.float64), (len(a),))
+    dec = np.broadcast_to(np.asarray(decel, np.float64), (len(a),))
+    d_curve = dirl.REWARD_PARAMS["d_curve"]
+    target = np.where(d1 <= d_curve, cs, np.sqrt((cs / 3.6) ** 2 + 2 * dec * np.maximum(d1 - d_curve, 0.0)) * 3.6)
+    a[:, 1] = np.where(v < target - 1, 1.0, np.maximum(0.0, 0.3 - 0.1 * (v - target)))
+    a[:, 2] = np.where(v < target + 1, 0.0, np.minimum(1.0, 0.1 * (v - target)))
     return a
 
 
@@ -56,3 +63,57 @@ def plan_with_steering(steer: Act | None = None, curve_speed: float = 50.0, dece
         steering = None if steer is None else np.asarray(steer(obs, env))[:, 0]
         return eq7_driver_actions(env, obs["sensors"], curve_speed, decel, steering=steering)
     return act
+
+
+#: The reference driver's search (`search_reference`): the expert alone at these speed scales,
+#: and the speed plan at every (curve speed km/h, braking m/s^2) with the expert's steering at
+#: each of these speed scales.
+EXPERT_SPEEDS = (0.7, 1.0)
+CURVE_SPEEDS = (40.0, 50.0, 60.0, 70.0)
+DECELS = (5.0, 8.0)
+
+
+def candidates() -> list[dict]:
+    """Every driver of the reference search, as {expert_speed, curve_speed, decel} (None: the
+    expert's own speed plan)."""
+    out = []
+    for es in EXPERT_SPEEDS:
+        out.append({"expert_speed": es, "curve_speed": None, "decel": None})
+        out += [{"expert_speed": es, "curve_speed": cs, "decel": d} for cs in CURVE_SPEEDS for d in DECELS]
+    return out
+
+
+def reference_policy(params: dict, m: int = 1) -> Act:
+    """The driver `params` of `candidates()` as a policy (a list of m of them: car i drives
+    params[i // (N / m)], for batched searches)."""
+    plist = params if isinstance(params, list) else [params]
+
+    def act(obs: dict, env: dirl.VecEnv) -> np.ndarray:
+        per = env.num_envs // len(plist)
+        cs = np.repeat([p["curve_speed"] if p["curve_speed"] is not None else np.nan for p in plist], per)
+        dec = np.repeat([p["decel"] if p["decel"] is not None else 1.0 for p in plist], per)
+        a = eq7_driver_actions(env, obs["sensors"], np.nan_to_num(cs, nan=50.0), dec)
+        own = np.isnan(cs)
+        a[own] = env.expert_actions()[own]
+        return a
+    return act
+
+
+def search_reference(track, reward: str = "eq7", starts: int = 16, seconds: float | None = None) -> tuple[dict, list[dict]]:
+    """The reference driver of `track` and `reward`: the best of `candidates()` by mean return
+    over the selection starts (`evaluate.SELECTION_SEED`, `seconds` each, at 20 ms a control
+    step; fewer failures first). Returns (its params, one row per candidate)."""
+    from dirl.learn.evaluate import SELECTION_SEED, TEST_SECONDS, Starts, actions_in, rollout
+
+    h = actions_in(seconds or TEST_SECONDS, 1)
+    rows = []
+    for es in EXPERT_SPEEDS:
+        group = [c for c in candidates() if c["expert_speed"] == es]
+        d = rollout(track, reference_policy(group), Starts(False, starts, SELECTION_SEED, copies=len(group)),
+                    reward=reward, steps=h, laps=None, horizons=(h,), image=False, expert_speed=es, record=False)
+        for j, c in enumerate(group):
+            sl = slice(j * starts, (j + 1) * starts)
+            rows.append({**c, "selection_return": float(d.returns[h][sl].mean()),
+                         "selection_failures": int(d.failed[sl].sum())})
+    best = max(rows, key=lambda r: (-r["selection_failures"], r["selection_return"]))
+    return {k: best[k] for k in ("expert_speed", "curve_speed", "decel")}, rows
