@@ -16,6 +16,10 @@ speed policy does better.
 
     python scripts/eq7_reference.py --track ../shared/tracks/g-track-1.xml --action-repeat 4 \\
         --curve-speed 47,50 --decel 6,8 --il runs/<run>/il/il.pt
+
+`--search` runs instead the evaluation protocol's reference search
+(`dirl.learn.yardstick.search_reference`, every candidate on the selection starts) and drives
+the chosen driver from the test starts, as `python -m dirl.train` does.
 """
 from __future__ import annotations
 
@@ -31,6 +35,20 @@ def floats(text: str) -> list[float]:
     return [float(x) for x in text.split(",")]
 
 
+def search(track: str, reward: str) -> None:
+    from dirl.learn.evaluate import evaluate_policy
+    from dirl.learn.yardstick import reference_policy, search_reference
+
+    best, rows = search_reference(track, reward)
+    for r in sorted(rows, key=lambda r: (-r["selection_failures"], r["selection_return"]), reverse=True):
+        print(f"expert speed {r['expert_speed']}, curve {r['curve_speed']} km/h, braking {r['decel']} m/s^2: "
+              f"selection return {r['selection_return']:,.0f}, {r['selection_failures']} failures")
+    ev = evaluate_policy(reference_policy(best), track, "reference", reward=reward, image=False,
+                         expert_speed=best["expert_speed"]).summary()
+    print(f"chosen {best}: test return {ev['test_return']:,.0f}, {ev['test_failures']} failures from "
+          f"{ev['test_starts']} test starts; laps: start line {ev['start_line_lap']}, {ev['lap_points_lapped']}/4 points")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--track", default=dirl.DEFAULT_TRACK)
@@ -39,7 +57,12 @@ def main() -> None:
     p.add_argument("--expert-speed", type=float, default=0.7, help="the steering expert's speed scale")
     p.add_argument("--action-repeat", type=int, default=1)
     p.add_argument("--il", default="", help="an IL checkpoint: also drive it, and the plan with its steering")
+    p.add_argument("--reward", default="eq7", help="--search: the reward to search for")
+    p.add_argument("--search", action="store_true", help="the protocol's reference search (see the doc)")
     args = p.parse_args()
+    if args.search:
+        search(args.track, args.reward)
+        return
     horizons = (300, 1200, 3000)
     steps = max(horizons)
     il = load_il_checkpoint(args.il)[0] if args.il else None

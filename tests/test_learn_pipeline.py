@@ -166,6 +166,9 @@ def test_each_car_of_a_rollout_stops_at_its_own_step_cap():
     d = rollout("dirl-speedway", hold_axis, Starts(True, 2, 0), steps=np.array([30, 10, 20]), laps=None,
                 horizons=(30,), image=False)
     assert d.steps.tolist() == [30, 10, 20] and not d.failed.any()
+    twice = rollout("dirl-speedway", hold_axis, Starts(True, 2, 0), steps=np.array([30, 10, 20]), laps=None,
+                    horizons=(30, 30), image=False)
+    np.testing.assert_array_equal(twice.returns[30], d.returns[30])  # a horizon named twice counts once
     assert [len(t) for t in d.trajectories] == [30, 10, 20]
     with pytest.raises(ValueError, match="steps"):
         rollout("dirl-speedway", hold_axis, Starts.line(), steps=0)

@@ -248,7 +248,7 @@ class TrainConfig:
 
     def __post_init__(self):
         rl = self.rl
-        if rl.critic_sensors:
+        if rl.critic_sensors and self.run.algo in RL_ALGOS:  # the IL algorithms have no critic: unused
             _check(self.run.algo in FROZEN_ENCODER_ALGOS and rl.encoder_lr == 0, "rl.critic_sensors",
                    "needs a frozen encoder: run.algo dirl (rl.encoder_lr 0), ddpg-features or amddpg")
         if self.run.reward not in dirl.REWARDS:  # the simulator is the authority on its rewards

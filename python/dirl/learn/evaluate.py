@@ -169,6 +169,7 @@ def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7
     after every step (t from 1); `env_options`: more `VecEnv` arguments (a look:
     `appearance_seed`, `visual_randomization`; `seed`, default 0)."""
     starts = starts or Starts.line()
+    horizons = tuple(sorted(set(horizons)))  # a horizon named twice is counted once
     n = starts.n
     opts = dict(env_options or {})
     seed = opts.pop("seed", 0)

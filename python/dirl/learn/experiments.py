@@ -157,13 +157,16 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
             for name, reward in jobs:
                 cfg = _merge(base, ALGO_SETTINGS[name],
                              {"run": {"reward": reward, "il_checkpoint": il_ck if name != "ddpg" else ""},
-                              "eval": {"il": False, "reference": False}})
+                              "eval": {"il": False, "reference": False}},
+                             {"rl": {"critic_sensors": False}} if name == "ddpg" else {})
                 label = name if reward == "eq7" else f"{name}-{reward}"
                 runs[(seed, track, label)] = P.run(from_dict(TrainConfig, cfg))
     wall = time.perf_counter() - t0
     notes = [f"Every RL run: {steps or 'the --quick'} env steps, exploration noise {noise:g}, and the settings of "
              + (f"`{config}` ({', '.join(f'{k} = {v}' for k, v in _flat(shared).items())})" if config else "dirl.train's defaults")
-             + f"; {', '.join(DIRL_ONLY)} act on DIRL only. `dirl-no-anchor` is DIRL with rl.il_anchor = 0."]
+             + f"; {', '.join(DIRL_ONLY)} act on DIRL only. `dirl-no-anchor` is DIRL with rl.il_anchor = 0."
+             + (" DDPG from pixels has no frozen encoder, so its critic sees the image, not the true state "
+                "(rl.critic_sensors is off for it)." if _flat(shared).get("rl.critic_sensors") else "")]
     return write_experiment_report(out, tracks, seeds, runs, wall, notes)
 
 
