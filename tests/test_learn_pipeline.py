@@ -449,3 +449,13 @@ def test_experiments_paper_quick_with_a_config_gives_it_to_every_run(tmp_path):
     assert set(configs) == {("dagger", "eq7"), ("dirl", "eq7"), ("dirl", "eq6"), ("amddpg", "eq7")}
     assert all(c.rl.action_repeat == 4 and c.il.affordances == 1.0 and c.rl.critic_sensors for c in configs.values())
     assert configs[("amddpg", "eq7")].rl.noise == configs[("dirl", "eq7")].rl.noise == 1.0
+
+
+def test_experiments_il_quick_compares_dagger_and_bc_from_the_same_test_starts(tmp_path):
+    r = run_cli(["dirl.experiments", "il", "--quick", "--seeds", "1", "--out", str(tmp_path), "--tracks", "dirl-speedway"],
+                timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    md = (tmp_path / "il.md").read_text()
+    assert "Paired, DAgger against BC" in md and "(track, seed) pairs" in md
+    rows = json.loads((tmp_path / "il.json").read_text())["rows"]
+    assert {r["method"] for r in rows} == {"dagger", "bc"} and all(np.isfinite(r["test return"]) for r in rows)

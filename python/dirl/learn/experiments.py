@@ -130,14 +130,30 @@ def load_eval(run_dir: Path, track: str) -> dict:
             for k, e in d.items() if k.split("|", 1)[0] == track}
 
 
+def load_study(out: Path) -> dict:
+    """Every run of a study folder (`out/runs/*`): (seed, track, name) -> its summary.json, with
+    `run_dir`; name: il (the DAgger stage), ddpg, ddpg-features, amddpg, dirl, dirl-no-anchor,
+    with -eq6 etc. for another reward."""
+    import json
+
+    runs = {}
+    for path in sorted((Path(out) / "runs").glob("*/summary.json"), key=lambda p: p.parent.name.rsplit("__", 1)[-1]):
+        s = json.loads(path.read_text()) | {"run_dir": str(path.parent)}
+        run, rl = s["config"]["run"], s["config"]["rl"]
+        name = "il" if run["algo"] == "dagger" else run["algo"]
+        name += "-no-anchor" if run["algo"] == "dirl" and rl["il_anchor"] == 0 else ""
+        name += "" if run["reward"] == "eq7" else f"-{run['reward']}"
+        runs[(int(run["seed"]), run["track"], name)] = s
+    return runs
+
+
 def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int | None, progress: bool,
-              il_from: str = "", algos: tuple[str, ...] = PAPER_ALGOS, config: str = "") -> Path:
+              il_from: str = "", algos: tuple[str, ...] = PAPER_ALGOS, config: str = "", first_seed: int = 0) -> Path:
     shared = read_experiment_config(config) if config else {}
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    runs: dict = {}  # (seed, track, name) -> summary of dirl.train's run
     noise = from_dict(TrainConfig, _merge(shared, {"run": {"algo": "dirl"}})).noise
-    for seed in range(seeds):
+    for seed in range(first_seed, first_seed + seeds):
         for ti, track in enumerate(tracks):
             base = _merge(QUICK if quick else {}, shared, {"run": {"track": track, "seed": seed, "out": str(out / "runs"),
                                                                     "progress": progress, "reward": "eq7"},
@@ -149,7 +165,6 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
             if reuse is not None and reuse.is_file():
                 il_cfg = _merge(il_cfg, {"run": {"il_checkpoint": str(reuse)}})
             il = P.run(from_dict(TrainConfig, il_cfg))
-            runs[(seed, track, "il")] = il
             il_ck = il_cfg["run"].get("il_checkpoint") or str(Path(il["run_dir"]) / "il" / "il.pt")
             jobs = [(a, "eq7") for a in PAPER_ALGOS if a in algos]
             if ti == 0 and "dirl" in algos:
@@ -159,15 +174,14 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
                              {"run": {"reward": reward, "il_checkpoint": il_ck if name != "ddpg" else ""},
                               "eval": {"il": False, "reference": False}},
                              {"rl": {"critic_sensors": False}} if name == "ddpg" else {})
-                label = name if reward == "eq7" else f"{name}-{reward}"
-                runs[(seed, track, label)] = P.run(from_dict(TrainConfig, cfg))
+                P.run(from_dict(TrainConfig, cfg))
     wall = time.perf_counter() - t0
     notes = [f"Every RL run: {steps or 'the --quick'} env steps, exploration noise {noise:g}, and the settings of "
              + (f"`{config}` ({', '.join(f'{k} = {v}' for k, v in _flat(shared).items())})" if config else "dirl.train's defaults")
              + f"; {', '.join(DIRL_ONLY)} act on DIRL only. `dirl-no-anchor` is DIRL with rl.il_anchor = 0."
              + (" DDPG from pixels has no frozen encoder, so its critic sees the image, not the true state "
                 "(rl.critic_sensors is off for it)." if _flat(shared).get("rl.critic_sensors") else "")]
-    return write_experiment_report(out, tracks, seeds, runs, wall, notes)
+    return write_experiment_report(out, tracks, load_study(out), wall, notes)
 
 
 def _pooled(diffs: list[np.ndarray]) -> dict:
@@ -185,7 +199,7 @@ def _ci(d: dict) -> str:
     return f"{d['mean']:+,.0f} [{d['ci95'][0]:+,.0f}, {d['ci95'][1]:+,.0f}]"
 
 
-def compare_runs(runs: dict, tracks: list[str], seeds: int) -> dict:
+def compare_runs(runs: dict, tracks: list[str]) -> dict:
     """The protocol's figures of a `paper` study, per track: the IL baseline of each seed and
     every policy's per-seed figures against it."""
     from dirl.learn.evaluate import headroom_captured
@@ -193,7 +207,7 @@ def compare_runs(runs: dict, tracks: list[str], seeds: int) -> dict:
     out = {}
     for track in tracks:
         per = {}
-        for seed in range(seeds):
+        for seed in sorted({sd for sd, t, _ in runs if t == track}):
             s = runs.get((seed, track, "il"))
             if s is None:
                 continue
@@ -229,11 +243,11 @@ def compare_runs(runs: dict, tracks: list[str], seeds: int) -> dict:
     return out
 
 
-def _mean_sd(xs) -> str:
+def _mean_sd(xs, digits: int = 2) -> str:
     xs = [x for x in xs if x is not None and np.isfinite(x)]
     if not xs:
         return "-"
-    return f"{np.mean(xs):,.2f} ± {np.std(xs, ddof=1):,.2f}" if len(xs) > 1 else f"{xs[0]:,.2f}"
+    return f"{np.mean(xs):,.{digits}f} ± {np.std(xs, ddof=1):,.{digits}f}" if len(xs) > 1 else f"{xs[0]:,.{digits}f}"
 
 
 def paper_claims(cmp: dict, tracks: list[str]) -> list[dict]:
@@ -314,8 +328,14 @@ def smoothness_claim(cmp: dict, track: str) -> dict:
             "holds": "yes" if holds else "no"}
 
 
-def write_experiment_report(out: Path, tracks: list[str], seeds: int, runs: dict, wall: float, notes=()) -> Path:
-    cmp = compare_runs(runs, tracks, seeds)
+def write_experiment_report(out: Path, tracks: list[str], runs: dict, wall: float, notes=()) -> Path:
+    """`experiment.md` and `experiment.json` of the runs of a study (`load_study`): every run in
+    the folder, also those of earlier invocations (other seeds)."""
+    from dirl.learn.evaluate import headroom_captured, paired_difference
+    from dirl.learn.report import plot_test_starts_map
+
+    cmp = compare_runs(runs, tracks)
+    seeds = len({sd for sd, *_ in runs})
     rows = []
     for t in tracks:
         per = cmp[t]["per_seed"]
@@ -338,8 +358,6 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, runs: dict
                 for label, e in ((n, r["final"]), (f"{n} (best.pt)", r["best"])):
                     if e is None:
                         continue
-                    from dirl.learn.evaluate import headroom_captured, paired_difference
-
                     pd_ = paired_difference(e["test_returns"], d["il"]["test_returns"])
                     rows.append({"track": track_label(t), "seed": sd, "policy": label, "test return": float(e["test_return"]),
                                  "against IL": _ci(pd_), "headroom": headroom_captured(
@@ -353,7 +371,7 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, runs: dict
     for t in tracks:
         for n, r in cmp[t]["rows"].items():
             pooled.append({"track": track_label(t), "policy": n, "seeds": len(r["seeds"]),
-                           "test return (mean ± sd over seeds)": _mean_sd(r["return"]),
+                           "test return (mean ± sd over seeds)": _mean_sd(r["return"], 0),
                            "against IL, pooled (95% CI)": _ci(r["paired"]) if r["paired"] else "-",
                            "headroom (mean ± sd)": _mean_sd(r["headroom"]),
                            "failures (all seeds)": f"{sum(r['failures'])} (IL {sum(r['il_failures'])})",
@@ -362,24 +380,15 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, runs: dict
     claims = paper_claims(cmp, tracks)
     plots = []
     t1 = tracks[0]
-    s0 = runs.get((0, t1, "dirl"))
-    il0 = runs.get((0, t1, "il"))
+    seed0 = min((sd for sd, t, n in runs if t == t1 and n == "dirl"), default=None)
+    s0, il0 = runs.get((seed0, t1, "dirl")), runs.get((seed0, t1, "il"))
     if s0 is not None and il0 is not None:
         maps = {}
-        for name, s in ((il0["baseline"][t1], il0), ("dirl", s0)):
-            z = np.load(Path(s["run_dir"]) / "test_trajectories.npz")
-            pol = name if name != "dirl" else s["config"]["run"]["algo"]
-            maps[name] = [z[k] for k in sorted((k for k in z.files if k.startswith(pol + "__")),
-                                               key=lambda k: int(k.rsplit("__", 1)[1]))]
-        from dirl.learn.report import plot_test_starts_map
-
-        class _D:  # the map needs trajectories and where each failed
-            def __init__(self, trajs, failed):
-                self.trajectories, self.failed = trajs, np.asarray(failed, bool)
-        il_e, d_e = load_eval(il0["run_dir"], t1)[il0["baseline"][t1]], load_eval(s0["run_dir"], t1)["dirl"]
-        plots.append(plot_test_starts_map(dirl.load_track(t1), {f"IL ({il0['baseline'][t1]})": _D(maps[il0["baseline"][t1]], il_e["test_failed"]),
-                                                                "DIRL": _D(maps["dirl"], d_e["test_failed"])},
-                                          out / f"test_starts_{track_label(t1)}.png"))
+        for label, s, pol in ((f"IL ({il0['baseline'][t1]})", il0, il0["baseline"][t1]), ("DIRL", s0, "dirl")):
+            with np.load(Path(s["run_dir"]) / "test_trajectories.npz") as z:
+                keys = sorted((k for k in z.files if k.startswith(pol + "__")), key=lambda k: int(k.rsplit("__", 1)[1]))
+                maps[label] = ([z[k] for k in keys], load_eval(s["run_dir"], t1)[pol]["test_failed"])
+        plots.append(plot_test_starts_map(dirl.load_track(t1), maps, out / f"test_starts_{track_label(t1)}.png"))
         clip = Path(s0["run_dir"]) / "camera_dirl.gif"
         if clip.is_file():
             import shutil
@@ -389,13 +398,13 @@ def write_experiment_report(out: Path, tracks: list[str], seeds: int, runs: dict
     curves = {}
     for (sd, t, n), s in runs.items():
         ep = Path(s["run_dir"]) / "rl" / "episodes.csv"
-        if sd == 0 and ep.is_file() and "eq6" not in n:
+        if sd == seed0 and ep.is_file() and "eq6" not in n:
             curves.setdefault(t, {})[n] = read_csv(ep)
     for t, c in curves.items():
         plots.append(plot_learning_curves(c, out / f"learning_curves_{track_label(t)}.png", f"reward eq7, {track_label(t)}"))
     md = ["# The paper's experiments, measured in dirl", "",
           f"Tracks: {', '.join(track_label(t) for t in tracks)}; {seeds} IL seed(s), one RL run per IL stage and "
-          f"algorithm; wall time {wall / 60:.1f} min.", "",
+          f"algorithm; wall time of this invocation {wall / 60:.1f} min.", "",
           *[line for n in notes for line in (n, "")],
           "Every figure is from the test starts (32 points per track, `evaluate.TEST_SEED`, the same for every policy, "
           "24 s each) and the lap drives (start line, 4 lap points). Checkpoints and DAgger rounds were chosen on the "
@@ -489,9 +498,12 @@ def _round_logger(what: str):
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m dirl.experiments", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("experiment", choices=["paper", "il"])
+    p.add_argument("experiment", choices=["paper", "il", "report"],
+                   help="report: rebuild experiment.md from the runs of the study folder --out")
     p.add_argument("--quick", action="store_true", help="tiny budgets (a few minutes; CI runs this)")
     p.add_argument("--seeds", type=int, default=3, help="IL seeds per track (paper), seeds (il)")
+    p.add_argument("--first-seed", type=int, default=0, help="paper: the seeds are first-seed .. first-seed + seeds - 1; "
+                   "the report covers every run of --out, so a second invocation adds seeds to a study")
     p.add_argument("--tracks", default="", help="comma-separated tracks (default: g-track-1 or dirl-speedway, dirl-technical, dirl-spirals)")
     p.add_argument("--steps", type=int, default=0, help=f"paper: RL env steps per run (default {PAPER_STEPS:,}; --quick: a few hundred)")
     p.add_argument("--methods", default="dagger,bc", help="il: dagger, bc or both")
@@ -513,7 +525,15 @@ def main(argv: list[str] | None = None) -> None:
         default = [default[0]] + [t for t in dirl.list_tracks() if t not in default[:1]]
     tracks = [t.strip() for t in a.tracks.split(",") if t.strip()] or default
     out = Path(a.out or f"runs/experiments/{a.experiment}__{time.strftime('%Y%m%d-%H%M%S')}")
-    if a.experiment == "il":
+    if a.experiment == "report":
+        if not a.out:
+            p.error("report: --out names the study folder")
+        runs = load_study(Path(a.out))
+        if not runs:
+            p.error(f"report: no runs under {a.out}/runs")
+        tracks = [t.strip() for t in a.tracks.split(",") if t.strip()] or list(dict.fromkeys(t for _, t, _ in runs))
+        path = write_experiment_report(Path(a.out), tracks, runs, 0.0, ["Rebuilt from the study folder's runs."])
+    elif a.experiment == "il":
         opts = {k: v for k, v in (("dagger_rounds", a.dagger_rounds), ("expert_speed", a.expert_speed)) if v is not None}
         path = run_il_study(tracks, a.seeds, a.quick, out, tuple(m.strip() for m in a.methods.split(",")), **opts)
     else:
@@ -521,7 +541,7 @@ def main(argv: list[str] | None = None) -> None:
         if unknown := [x for x in algos if x not in PAPER_ALGOS]:
             p.error(f"--algos: unknown {', '.join(unknown)}; expected some of {', '.join(PAPER_ALGOS)}")
         steps = a.steps or (None if a.quick else PAPER_STEPS)
-        path = run_paper(tracks, a.seeds, a.quick, out, steps, a.progress, a.il_from, algos, a.config)
+        path = run_paper(tracks, a.seeds, a.quick, out, steps, a.progress, a.il_from, algos, a.config, a.first_seed)
     print(f"[dirl] experiment report: {path}")
 
 

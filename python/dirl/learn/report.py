@@ -158,24 +158,26 @@ def save_json(path: Path, obj) -> None:
     Path(path).write_text(json.dumps(obj, indent=2, default=conv))
 
 
-def plot_test_starts_map(track: dirl.Track, drives: dict, path: Path) -> Path:
-    """drives: policy -> `evaluate.Drives` with trajectories; one map per policy, each drive
-    coloured by speed (km/h), a red cross where it failed, a dot where it started."""
-    names = [n for n, d in drives.items() if d.trajectories]
+def plot_test_starts_map(track: dirl.Track, drives: dict[str, tuple[list[np.ndarray], np.ndarray]], path: Path) -> Path:
+    """drives: policy -> (per drive a trajectory (T, >=3: x, y, speed km/h), per drive whether
+    it failed); one map per policy, each drive coloured by speed, a red cross where it failed,
+    a dot where it started."""
+    names = [n for n, (trajs, _) in drives.items() if trajs]
     fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 5.2), squeeze=False)
-    vmax = max((float(t[:, 2].max()) for d in drives.values() for t in d.trajectories if len(t)), default=1.0)
+    vmax = max((float(t[:, 2].max()) for trajs, _ in drives.values() for t in trajs if len(t)), default=1.0)
     for ax, name in zip(axes[0], names, strict=True):
-        d = drives[name]
+        trajs, failed = drives[name]
+        failed = np.asarray(failed, bool)
         _track_outline(ax, track)
         sc = None
-        for i, t in enumerate(d.trajectories):
+        for t, f in zip(trajs, failed, strict=True):
             if len(t):
                 sc = ax.scatter(t[:, 0], t[:, 1], c=t[:, 2], s=1.5, cmap="viridis", vmin=0, vmax=vmax)
                 ax.plot(t[0, 0], t[0, 1], "o", ms=2.5, color="k")
-                if d.failed[i]:
+                if f:
                     ax.plot(t[-1, 0], t[-1, 1], "x", ms=7, mew=2, color="red")
         ax.set_aspect("equal")
-        ax.set_title(f"{name}: {int(d.failed.sum())} of {len(d.failed)} test starts failed")
+        ax.set_title(f"{name}: {int(failed.sum())} of {len(failed)} test starts failed")
         ax.set_xticks([])
         ax.set_yticks([])
         if sc is not None:
@@ -236,7 +238,7 @@ def write_report(cfg, run: Path, il_rounds, rl_res, evals, wall: dict, first_lap
     track = dirl.load_track(track_name)
     res = evals[track_name]
     main = algo if algo in res["evals"] else res["baseline"]
-    shown = {n: res["evals"][n].test for n in dict.fromkeys([res["baseline"], main])}
+    shown = {n: (res["evals"][n].test.trajectories, res["evals"][n].test.failed) for n in dict.fromkeys([res["baseline"], main])}
     plots.append(plot_test_starts_map(track, shown, run / "test_starts_map.png"))
     summary = {"config": to_dict(cfg), "evaluation": rows, "timing_s": wall, "il_rounds": il_rounds,
                "reference": {t: r["reference"] for t, r in evals.items()},
