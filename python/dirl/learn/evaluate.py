@@ -1,11 +1,18 @@
-"""Evaluation: one rollout function over a VecEnv, and the figures of a drive, each defined once.
+"""Evaluation: one rollout function over a VecEnv, the figures of a drive, each defined once,
+and the evaluation protocol (docs/learning.md, "Evaluation").
 
-`rollout(track, act, starts, ...)` drives N cars together, each from its own start (the start
-line, or random points of the track fixed by a seed: the same for every policy), each with its
-own stop rule: it stops at its first failure (crashed, off the track, backwards, stalled), after
-`steps` actions, or once it has completed `laps` laps and driven the longest horizon. Test
-drives during training, the final evaluation, the random-start evaluation, DAgger's round tests,
-the reference drivers (`dirl.learn.yardstick`) and the experiments all call it.
+`rollout(track, act, starts, ...)` drives N cars together, each from its own start (`Starts`:
+the start line, points of the track drawn by a seed, fixed fractions of the lap: the same for
+every policy), each with its own stop rule: it stops at its first failure (crashed, off the
+track, backwards, stalled), after its `steps` actions, or once it has completed `laps` laps and
+driven the longest horizon. Test drives during training, DAgger's round tests, the final
+evaluation, the reference drivers (`dirl.learn.yardstick`), the experiments and `dirl.view`
+all call it.
+
+The protocol: checkpoints and DAgger rounds are chosen on the selection starts
+(`training_test`, `selection_score`, `SELECTION_SEED`); reported figures come from the test
+starts and the lap drives (`evaluate_policy`, `TEST_SEED`, `LAP_POINTS`), compared start by
+start (`compare`, `paired_difference`) and against the reference driver (`headroom_captured`).
 
 A policy is `act(obs, env) -> (N, 3)` actions; `obs` is the VecEnv's observation of all N cars
 (a car that has stopped keeps being stepped, and its figures no longer change).
@@ -28,6 +35,7 @@ from typing import Callable
 import numpy as np
 
 import dirl
+from dirl.learn.rl.noise import CONTROL_DT  # seconds of one control step
 
 #: A policy for `rollout`: (observation of all cars, env) -> (N, 3) actions.
 Act = Callable[[dict, "dirl.VecEnv"], np.ndarray]
@@ -103,7 +111,6 @@ LAP_POINTS = (0.125, 0.375, 0.625, 0.875)
 TEST_SECONDS = 24.0
 """Length of the drives from the selection and test starts, in simulated seconds, the same for
 every control rate: 1,200 actions at k = 1, 300 at k = 4 (the paper's 300 steps)."""
-CONTROL_DT = 0.02
 
 
 def actions_in(seconds: float, action_repeat: int) -> int:

@@ -222,15 +222,18 @@ def compare_runs(runs: dict, tracks: list[str]) -> dict:
                     algo = rs["config"]["run"]["algo"]
                     per[seed][name] = {"final": ev[algo], "best": ev.get(f"{algo}-best"),
                                        "first_lap_episodes": first_lap_episodes(rs),
-                                       "episodes": (rs.get("rl") or {}).get("episodes", 0)}
+                                       "episodes": (rs.get("rl") or {}).get("episodes", 0),
+                                       "same_reward": rs["config"]["run"]["reward"] == "eq7"}
         rows = {}
         names = sorted({n for d in per.values() for n in d if n not in ("baseline", "il", "reference", "il_rates")},
                        key=lambda n: (PAPER_ALGOS + ("dirl-eq6",)).index(n) if n in PAPER_ALGOS + ("dirl-eq6",) else 99)
         for name in names:
             seeds_ = [sd for sd in per if name in per[sd]]
-            diffs = [per[sd][name]["final"]["test_returns"] - per[sd]["il"]["test_returns"] for sd in seeds_]
+            # Returns of another reward (dirl-eq6) are in its units: no comparison with IL's eq7 returns.
+            same = [sd for sd in seeds_ if per[sd][name]["same_reward"]]
+            diffs = [per[sd][name]["final"]["test_returns"] - per[sd]["il"]["test_returns"] for sd in same]
             heads = [headroom_captured(float(per[sd][name]["final"]["test_return"]), float(per[sd]["il"]["test_return"]),
-                                       float(per[sd]["reference"]["test_return"])) for sd in seeds_ if per[sd]["reference"]]
+                                       float(per[sd]["reference"]["test_return"])) for sd in same if per[sd]["reference"]]
             rows[name] = {"seeds": seeds_, "paired": _pooled(diffs) if diffs else None,
                           "headroom": heads, "return": [float(per[sd][name]["final"]["test_return"]) for sd in seeds_],
                           "failures": [int(per[sd][name]["final"]["test_failures"]) for sd in seeds_],
@@ -358,11 +361,12 @@ def write_experiment_report(out: Path, tracks: list[str], runs: dict, wall: floa
                 for label, e in ((n, r["final"]), (f"{n} (best.pt)", r["best"])):
                     if e is None:
                         continue
-                    pd_ = paired_difference(e["test_returns"], d["il"]["test_returns"])
+                    same = r["same_reward"]
+                    pd_ = paired_difference(e["test_returns"], d["il"]["test_returns"]) if same else None
                     rows.append({"track": track_label(t), "seed": sd, "policy": label, "test return": float(e["test_return"]),
-                                 "against IL": _ci(pd_), "headroom": headroom_captured(
+                                 "against IL": _ci(pd_) if same else "(another reward)", "headroom": headroom_captured(
                                      float(e["test_return"]), float(d["il"]["test_return"]),
-                                     float(d["reference"]["test_return"])) if d["reference"] else float("nan"),
+                                     float(d["reference"]["test_return"])) if d["reference"] and same else float("nan"),
                                  "failures": f"{e['test_failures']}/{e['test_starts']}",
                                  "laps (line, points)": f"{'yes' if e['start_line_lap'] else 'no'}, {e['lap_points_lapped']}/4",
                                  "first lap after episodes": "-" if r["first_lap_episodes"] is None else r["first_lap_episodes"],
