@@ -267,7 +267,7 @@ def paper_claims(cmp: dict, tracks: list[str]) -> list[dict]:
         beats.append(pd_["ci95"][0] > 0)
         heads += [float(np.mean(r["headroom"]))] if r["headroom"] else []
         fails_ok.append(sum(r["failures"]) <= sum(r["il_failures"]))
-        parts.append(f"{track_label(t)}: {_ci(pd_)} over {len(r['seeds'])} seeds (per seed "
+        parts.append(f"{track_label(t)}: {_ci(pd_)} over {len(r['seeds'])} seed{'s' if len(r['seeds']) > 1 else ''} (per seed "
                      + ", ".join(f"{x:+,.0f}" for x in pd_["per_seed"]) + f"); headroom {_mean_sd(r['headroom'])}; "
                      f"failures {sum(r['failures'])} against IL's {sum(r['il_failures'])}")
     claims.append({"claim": "DIRL beats IL from the test starts on every track (paired CI above 0), captures >= 0.5 of "
