@@ -87,10 +87,6 @@ class Starts:
             raise ValueError(f"starts must be at least 1, got {count}")
         return Starts(False, count, seed)
 
-    @staticmethod
-    def at(*fractions: float) -> "Starts":
-        return Starts(False, points=tuple(float(f) for f in fractions))
-
     @property
     def n(self) -> int:
         return (int(self.start_line) + self.count + len(self.points)) * self.copies
@@ -242,11 +238,11 @@ def start_line_drive(act: Act, track, reward: str = "eq7", steps: int = 6000, ac
 
 
 def from_starts(act: Act, track, starts: int, seed: int = TEST_SEED, steps: int = 300, reward: str = "eq7",
-                action_repeat: int = 1, image_size=(64, 64), record: bool = False) -> Drives:
+                action_repeat: int = 1, image_size=(64, 64)) -> Drives:
     """`starts` drives of `steps` actions from random points (the same for every policy with
     this seed), each counted up to its first failure."""
     return rollout(track, act, Starts.random(starts, seed), reward=reward, steps=steps, action_repeat=action_repeat,
-                   laps=None, horizons=(steps,), image_size=image_size, record=record)
+                   laps=None, horizons=(steps,), image_size=image_size, record=False)
 
 
 def net_policy(net, device=None) -> Act:
@@ -343,10 +339,10 @@ def evaluate_policy(act: Act, track, name: str = "policy", *, action_repeat: int
     and from `lap_points`, each allowed one simulated second per 8 m of track and 60 s more
     (at most `lap_steps` actions)."""
     h = actions_in(seconds, action_repeat)
+    track = track if isinstance(track, dirl.Track) else dirl.load_track(track)  # parsed once for both batches
     kw = dict(reward=reward, action_repeat=action_repeat, image=image, image_size=image_size, expert_speed=expert_speed)
     test = rollout(track, act, Starts.random(starts, seed), steps=h, laps=None, horizons=(h,), **kw)
-    length = dirl.load_track(track).length if not isinstance(track, dirl.Track) else track.length
-    cap = min(actions_in(length / 8.0 + 60.0, action_repeat), lap_steps or 1 << 30)
+    cap = min(actions_in(track.length / 8.0 + 60.0, action_repeat), lap_steps or 1 << 30)
     laps = rollout(track, act, Starts(True, points=tuple(lap_points)), steps=cap, laps=1, horizons=(300,),
                    record=False, **kw)
     return Evaluation(name, action_repeat, h, test, laps)

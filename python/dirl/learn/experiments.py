@@ -186,13 +186,13 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
 
 def _pooled(diffs: list[np.ndarray]) -> dict:
     """Per-start differences of several seeds: the mean over seeds of each start's difference,
-    bootstrapped over starts; and the per-seed means' spread."""
+    bootstrapped over starts; and the per-seed means."""
     from dirl.learn.evaluate import paired_difference
 
     m = np.mean(np.stack(diffs), axis=0)
     pd_ = paired_difference(m, np.zeros_like(m))
     per_seed = [float(d.mean()) for d in diffs]
-    return pd_ | {"per_seed": per_seed, "sd_seeds": float(np.std(per_seed, ddof=1)) if len(per_seed) > 1 else 0.0}
+    return pd_ | {"per_seed": per_seed}
 
 
 def _ci(d: dict) -> str:
@@ -222,7 +222,6 @@ def compare_runs(runs: dict, tracks: list[str]) -> dict:
                     algo = rs["config"]["run"]["algo"]
                     per[seed][name] = {"final": ev[algo], "best": ev.get(f"{algo}-best"),
                                        "first_lap_episodes": first_lap_episodes(rs),
-                                       "episodes": (rs.get("rl") or {}).get("episodes", 0),
                                        "same_reward": rs["config"]["run"]["reward"] == "eq7"}
         rows = {}
         names = sorted({n for d in per.values() for n in d if n not in ("baseline", "il", "reference", "il_rates")},
@@ -240,8 +239,7 @@ def compare_runs(runs: dict, tracks: list[str]) -> dict:
                           "il_failures": [int(per[sd]["il"]["test_failures"]) for sd in seeds_],
                           "line_lap": [bool(per[sd][name]["final"]["start_line_lap"]) for sd in seeds_],
                           "points": [int(per[sd][name]["final"]["lap_points_lapped"]) for sd in seeds_],
-                          "first_lap_episodes": [per[sd][name]["first_lap_episodes"] for sd in seeds_],
-                          "episodes": [per[sd][name]["episodes"] for sd in seeds_], "per_seed": per}
+                          "first_lap_episodes": [per[sd][name]["first_lap_episodes"] for sd in seeds_]}
         out[track] = {"per_seed": per, "rows": rows}
     return out
 

@@ -83,7 +83,7 @@ def candidates() -> list[dict]:
     return out
 
 
-def reference_policy(params: dict, m: int = 1) -> Act:
+def reference_policy(params: dict | list[dict]) -> Act:
     """The driver `params` of `candidates()` as a policy (a list of m of them: car i drives
     params[i // (N / m)], for batched searches)."""
     plist = params if isinstance(params, list) else [params]
