@@ -25,6 +25,7 @@ import dataclasses
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -124,13 +125,17 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
                     tb.add_scalar(f"update/{k}", v, row["env_steps"])
 
     interrupted = {"flag": False}
-    old = signal.getsignal(signal.SIGINT)
-    signal.signal(signal.SIGINT, lambda signum, frame: interrupted.update(flag=True))
+    # Ctrl-C checkpoints and stops; only the main thread can take SIGINT (a Ray Tune trial runs in another).
+    main_thread = threading.current_thread() is threading.main_thread()
+    old = signal.getsignal(signal.SIGINT) if main_thread else None
+    if main_thread:
+        signal.signal(signal.SIGINT, lambda signum, frame: interrupted.update(flag=True))
     try:
         res = train_rl(cfg, st, Hooks(evaluate=evaluate, on_log=on_log, on_progress=lambda s: bar("ddpg", s),
                                       checkpoint=checkpoint, should_stop=lambda: interrupted["flag"]))
     finally:
-        signal.signal(signal.SIGINT, old)
+        if main_thread:
+            signal.signal(signal.SIGINT, old)
     checkpoint()
     bar.close()
     write_csv(rl / "episodes.csv", st.collector.episodes)
@@ -206,15 +211,21 @@ def first_lap_test(tests: list[dict]) -> dict | None:
     return next((t for t in tests if int(t["laps"]) >= 1), None)
 
 
-def run(cfg: TrainConfig, resume: str = "") -> dict:
+def run(cfg: TrainConfig, resume: str = "", *, threads: int | None = None, listener=None) -> dict:
+    """One training run of `cfg` in a new run folder (`run_dir_for`), or continuing the run folder
+    `resume` from its last checkpoint (an empty folder starts there from scratch). `threads`:
+    PyTorch's CPU threads (default: every core; a Ray task passes its CPUs). `listener(stage,
+    stats)` hears the run's progress events (`progress.Bar`): the IL rounds' test drives
+    ("round_done") and the RL stage's ("test", called where the tested weights are the
+    learner's). Returns the run's summary.json content with `run_dir`."""
     import torch
 
     from dirl.learn.evaluate import net_policy
     from dirl.learn.nets import pick_device
     from dirl.learn.report import camera_clip, write_report
 
-    torch.set_num_threads(max(1, os.cpu_count() or 1))
-    bar = Bar(cfg.run.progress)
+    torch.set_num_threads(threads or max(1, os.cpu_count() or 1))
+    bar = Bar(cfg.run.progress, listener)
     run_dir = Path(resume) if resume else run_dir_for(cfg)
     run_dir.mkdir(parents=True, exist_ok=True)
     save_file(cfg, run_dir / "config.toml")

@@ -6,14 +6,19 @@ import sys
 
 
 class Bar:
-    """A progress bar (tqdm) with stage, steps, ETA, recent return and steps/s."""
+    """A progress bar (tqdm) with stage, steps, ETA, recent return and steps/s. `listener(stage,
+    stats)`, when given, hears every event first (a Ray task's progress report, a Tune trial's
+    metrics)."""
 
-    def __init__(self, enabled: bool):
+    def __init__(self, enabled: bool, listener=None):
         self.enabled = enabled and sys.stderr.isatty() or os.environ.get("DIRL_PROGRESS") == "1"
         self.bar = None
         self.stage = None
+        self.listener = listener
 
     def __call__(self, stage: str, s: dict) -> None:
+        if self.listener is not None:
+            self.listener(stage, s)
         if stage == "test":
             self.log(f"[rl] test drive after {s['env_steps']} env steps ({s['episodes']} episodes): selection return "
                      f"{s['selection_return']:.0f}, {s['selection_failures']} failures; start line "
