@@ -48,6 +48,10 @@ class RunConfig:
     """il (behavioural cloning), dagger, ddpg (from pixels), ddpg-features, amddpg or dirl."""
     track: str = "dirl-speedway"
     """A built-in track name, an installed TORCS track name or a track XML path."""
+    tracks: tuple[str, ...] = ()
+    """More training tracks beside run.track: IL and RL then drive all of them in one
+    multi-track batch (car i on track i mod the number of tracks), each labelled by the expert
+    on its own track."""
     reward: Reward = "eq7"
     """The paper's reward: eq6, eq6-limit50 or eq7."""
     seed: int = 0
@@ -226,9 +230,14 @@ class EvalConfig:
     """Also search the reference driver on the selection starts and drive it from the test
     starts (the headroom: (R_policy - R_IL) / (R_reference - R_IL))."""
     tracks: tuple[str, ...] = ()
-    """Tracks to test on besides the training track."""
+    """Tracks to test on besides the training tracks."""
+    selection_tracks: tuple[str, ...] = ()
+    """Tracks whose selection starts choose best.pt and the DAgger round (failures summed,
+    returns averaged over all of them); empty: the training tracks."""
     il: bool = True
     """Also test the IL policy (at its trained control rate and at the run's) as the baseline."""
+    best: bool = True
+    """Also test the RL run's best checkpoint (rl/best.pt) beside its final policy."""
 
     def __post_init__(self):
         _check(self.steps >= 1, "eval.steps", "must be at least 1")
@@ -253,6 +262,26 @@ class TrainConfig:
                    "needs a frozen encoder: run.algo dirl (rl.encoder_lr 0), ddpg-features or amddpg")
         if self.run.reward not in dirl.REWARDS:  # the simulator is the authority on its rewards
             raise ValueError(f"run.reward: one of {', '.join(dirl.REWARDS)}, got {self.run.reward!r}")
+        n = len(self.train_tracks)
+        _check(n == len(set(self.train_tracks)), "run.tracks", f"a track named twice in {self.train_tracks}")
+        if n > 1:  # every training track needs a car of its own
+            _check(self.il.num_envs >= n, "il.num_envs", f"at least one car per training track ({n}), got {self.il.num_envs}")
+            _check(self.rl.num_envs >= n, "rl.num_envs", f"at least one car per training track ({n}), got {self.rl.num_envs}")
+
+    @property
+    def train_tracks(self) -> tuple[str, ...]:
+        """The training tracks: run.track, then run.tracks."""
+        return (self.run.track, *self.run.tracks)
+
+    @property
+    def selection_tracks(self) -> tuple[str, ...]:
+        """The tracks that choose best.pt and the DAgger round (`eval.selection_tracks`)."""
+        return self.eval.selection_tracks or self.train_tracks
+
+    @property
+    def test_tracks(self) -> tuple[str, ...]:
+        """The tracks of the final evaluation: the training tracks, then `eval.tracks` (each once)."""
+        return tuple(dict.fromkeys((*self.train_tracks, *self.eval.tracks)))
 
     @property
     def noise(self) -> float:
@@ -268,6 +297,12 @@ QUICK = {"il": {"labels": 256, "dagger_rounds": 1, "epochs": 2},
                 "num_envs": 4},
          "eval": {"steps": 300, "every": 300, "starts": 2, "selection_starts": 2, "seconds": 2.0}}
 """`--quick`: the same code on tiny budgets (smoke tests; a run takes about a minute)."""
+
+
+def track_args(tracks) -> dict:
+    """The `dirl.VecEnv` arguments of a batch on `tracks` (one track, or several)."""
+    tracks = [tracks] if isinstance(tracks, (str, Path, dirl.Track)) else list(tracks)
+    return {"track": tracks[0]} if len(tracks) == 1 else {"tracks": tracks}
 
 
 def _hints(cls) -> dict:
@@ -413,5 +448,5 @@ def saved_config(run: Path) -> TrainConfig:
     return load_file(path)
 
 
-__all__ = ["TrainConfig", "RunConfig", "ILConfig", "RLConfig", "EvalConfig", "QUICK", "load_file", "save_file",
+__all__ = ["track_args", "TrainConfig", "RunConfig", "ILConfig", "RLConfig", "EvalConfig", "QUICK", "load_file", "save_file",
            "from_dict", "to_dict", "with_quick", "option_names", "cli", "saved_config"]

@@ -92,7 +92,7 @@ def run_dagger(cfg: TrainConfig, out_dir: Path | None = None, progress: Progress
     rng = np.random.default_rng(run.seed)
     device = pick_device(run.device)
     net = ILNet(NetConfig(image_size=tuple(run.image_size), affordances=len(AFFORDANCES) if il.affordances > 0 else 0)).to(device)
-    env = collect_env(run.track, il.num_envs, run.seed, run.reward, il.perturb, il.expert_speed, run.image_size)
+    env = collect_env(cfg.train_tracks, il.num_envs, run.seed, run.reward, il.perturb, il.expert_speed, run.image_size)
     act = net_policy(net, device)
     images = np.zeros((0, 3, *run.image_size), np.uint8)
     actions = np.zeros((0, 3), np.float32)
@@ -109,7 +109,7 @@ def run_dagger(cfg: TrainConfig, out_dir: Path | None = None, progress: Progress
         losses = train(net, images, actions, il.epochs, il.max_updates, il.batch_size, il.lr, device, rng,
                        affordances, il.affordances, progress)
         train_s = time.perf_counter() - t0
-        ev = training_test(act, run.track, reward=run.reward, starts=cfg.eval.selection_starts, seconds=cfg.eval.seconds,
+        ev = training_test(act, cfg.selection_tracks, reward=run.reward, starts=cfg.eval.selection_starts, seconds=cfg.eval.seconds,
                            line_steps=cfg.eval.steps, image_size=run.image_size)
         row = {"round": k, "beta": beta, "labels": len(actions), **cstats, "train_s": train_s, "loss": losses[-1],
                **{f"eval_{key}": v for key, v in ev.items() if key != "trajectory"}}
@@ -123,7 +123,7 @@ def run_dagger(cfg: TrainConfig, out_dir: Path | None = None, progress: Progress
         r["selected"] = r["round"] == best[1]
     if out_dir is not None:
         out_dir = Path(out_dir)
-        save_il_dataset(out_dir / "dataset.npz", images, actions, affordances, run.track, run.seed)
+        save_il_dataset(out_dir / "dataset.npz", images, actions, affordances, cfg.train_tracks, run.seed)
         save_il_checkpoint(out_dir / "il.pt", net, {"il": to_dict(il), "run": to_dict(run)}, rows)
     return {"net": net, "images": images, "actions": actions, "affordances": affordances, "rounds": rows,
             "device": str(device), "selected_round": best[1]}

@@ -31,10 +31,13 @@ def affordance_targets(sensors: np.ndarray, names: list[str]) -> np.ndarray:
     return np.nan_to_num(np.stack(cols, axis=1)).astype(np.float32)
 
 
-def collect_env(track, num_envs: int, seed: int, reward: str, perturb: float, expert_speed: float,
+def collect_env(tracks, num_envs: int, seed: int, reward: str, perturb: float, expert_speed: float,
                 image_size=(64, 64)) -> dirl.VecEnv:
-    """The collecting cars: random, perturbed starts, so that the data covers recoveries."""
-    env = dirl.VecEnv(track, num_envs=num_envs, seed=seed, reward=reward, max_steps=3000, random_start=True,
+    """The collecting cars, on one track or round-robin on several: random, perturbed starts,
+    so that the data covers recoveries."""
+    from dirl.learn.config import track_args
+
+    env = dirl.VecEnv(**track_args(tracks), num_envs=num_envs, seed=seed, reward=reward, max_steps=3000, random_start=True,
                       perturb=perturb, image=True, image_size=tuple(image_size), expert_speed=expert_speed)
     env.reset(seed=seed)
     return env
@@ -74,9 +77,10 @@ def collect(env: dirl.VecEnv, labels: int, beta: float, learner: Callable[[np.nd
             np.concatenate(affordances)[:labels], stats)
 
 
-def save_il_dataset(path: Path, images: np.ndarray, actions: np.ndarray, affordances: np.ndarray, track: str,
+def save_il_dataset(path: Path, images: np.ndarray, actions: np.ndarray, affordances: np.ndarray, tracks,
                     seed: int) -> None:
-    meta = {"track": str(track), "seed": seed, "count": int(len(actions)), "image_size": list(images.shape[2:]),
+    tracks = [str(tracks)] if isinstance(tracks, (str, Path)) else [str(t) for t in tracks]
+    meta = {"track": tracks[0], "tracks": tracks, "seed": seed, "count": int(len(actions)), "image_size": list(images.shape[2:]),
             "format": "dirl-il-dataset-1",
             "arrays": {"images": "uint8 (M, 3, H, W)", "actions": "float32 (M, 3) steer, throttle, brake",
                        "affordances": "float32 (M, A) " + ", ".join(

@@ -273,21 +273,26 @@ def selection_score(test: dict) -> tuple[int, float]:
     return (-int(test["selection_failures"]), float(test["selection_return"]))
 
 
-def training_test(act: Act, track, *, reward: str = "eq7", action_repeat: int = 1, starts: int = 16,
+def training_test(act: Act, tracks, *, reward: str = "eq7", action_repeat: int = 1, starts: int = 16,
                   seconds: float = TEST_SECONDS, line_steps: int = 6000, image_size=(64, 64)) -> dict:
-    """The test drive of a checkpoint or a DAgger round, in one batch: the start line (driven
-    to a lap, at most `line_steps` actions: the row of `Drives.row`, the paper's test) and
-    `starts` selection starts (`SELECTION_SEED`, `seconds` each): `selection_return` (mean),
-    `selection_failures`, `selection_horizon` (actions)."""
+    """The test drive of a checkpoint or a DAgger round, on one track or on each of several
+    (`tracks`), one batch a track: the start line (driven to a lap, at most `line_steps`
+    actions: the row of `Drives.row`, the paper's test) and `starts` selection starts
+    (`SELECTION_SEED`, `seconds` each). Returns the first track's start-line row with, over
+    every track, `selection_return` (mean over the starts), `selection_failures` (summed),
+    `selection_horizon` (actions) and `line_laps` (tracks lapped from the start line)."""
+    tracks = [tracks] if isinstance(tracks, (str, dirl.Track)) or not hasattr(tracks, "__iter__") else list(tracks)
     h = actions_in(seconds, action_repeat)
-    d = rollout(track, act, Starts(True, starts, SELECTION_SEED if starts else None), reward=reward,
-                steps=np.array([line_steps] + [h] * starts), action_repeat=action_repeat, laps=1,
-                horizons=(300, h), image_size=image_size, record=False)
-    row = d.row(0)
-    sel = d.returns[h][1:]
-    return row | {"selection_return": float(sel.mean()) if starts else row[f"return_{h}"],
-                  "selection_failures": int(d.failed[1:].sum()) if starts else int(d.failed[0]),
-                  "selection_horizon": h}
+    rows, sel, failures = [], [], 0
+    for track in tracks:
+        d = rollout(track, act, Starts(True, starts, SELECTION_SEED if starts else None), reward=reward,
+                    steps=np.array([line_steps] + [h] * starts), action_repeat=action_repeat, laps=1,
+                    horizons=(300, h), image_size=image_size, record=False)
+        rows.append(d.row(0))
+        sel.append(d.returns[h][1:] if starts else d.returns[h][:1])
+        failures += int(d.failed[1:].sum()) if starts else int(d.failed[0])
+    return rows[0] | {"selection_return": float(np.concatenate(sel).mean()), "selection_failures": failures,
+                      "selection_horizon": h, "line_laps": sum(int(r["laps"] >= 1) for r in rows)}
 
 
 @dataclass

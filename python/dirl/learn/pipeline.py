@@ -68,7 +68,7 @@ def drive_test(cfg: TrainConfig, policy) -> dict:
     """A test drive during training (`evaluate.training_test`): the start line and the selection starts."""
     from dirl.learn.evaluate import training_test
 
-    return training_test(policy, cfg.run.track, reward=cfg.run.reward, action_repeat=cfg.rl.action_repeat,
+    return training_test(policy, cfg.selection_tracks, reward=cfg.run.reward, action_repeat=cfg.rl.action_repeat,
                          starts=cfg.eval.selection_starts, seconds=cfg.eval.seconds, line_steps=cfg.eval.steps,
                          image_size=cfg.run.image_size)
 
@@ -177,7 +177,7 @@ def load_run(run: Path, checkpoint: Path | None = None):
 
 
 def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar) -> dict:
-    """The evaluation protocol on the training track and `eval.tracks`: each policy of
+    """The evaluation protocol on the training tracks and `eval.tracks`: each policy of
     `policies` (name -> (act, action repeat)) and, with `eval.reference`, the reference driver
     (searched on the selection starts) from the test starts and on the lap drives; then each
     policy's paired difference to the baseline (the better of the IL policy's rates on the
@@ -187,7 +187,7 @@ def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar) -> dict:
     from dirl.learn.yardstick import reference_policy, search_reference
 
     out = {}
-    for t in (cfg.run.track, *cfg.eval.tracks):
+    for t in cfg.test_tracks:
         kw = dict(reward=cfg.run.reward, starts=cfg.eval.starts, seconds=cfg.eval.seconds, image_size=cfg.run.image_size,
                   lap_steps=cfg.eval.steps)
         evals, ref = {}, None
@@ -249,7 +249,7 @@ def run(cfg: TrainConfig, resume: str = "", *, threads: int | None = None, liste
             bar.log(f"[dirl] interrupted: checkpoint written; continue with --resume {run_dir}")
             raise SystemExit(130)
         policies[cfg.run.algo] = (rl_res["learner"].policy(), k)
-        if (run_dir / "rl" / "best.pt").is_file():
+        if cfg.eval.best and (run_dir / "rl" / "best.pt").is_file():
             policies[f"{cfg.run.algo}-best"] = (load_learner(cfg, il_net, run_dir / "rl" / "best.pt", device).policy(), k)
     t2 = time.perf_counter()
     evals = evaluate_stage(cfg, policies, bar)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 import dirl
-from dirl.learn.config import TrainConfig
+from dirl.learn.config import TrainConfig, track_args
 from dirl.learn.rl.learner import Learner
 from dirl.learn.rl.noise import CONTROL_DT, OUNoise, noise_scale
 from dirl.learn.rl.nstep import NStepAccumulator
@@ -22,12 +22,12 @@ class Collector:
     - terminated transitions do not bootstrap, truncated ones (time limits) do, from their true
       final observation;
     - with n-step targets each car's steps are summed on their own (`NStepAccumulator`).
-    Car i is AMDDPG's member i mod K."""
+    Car i is AMDDPG's member i mod K; with several training tracks it drives track i mod their number."""
 
     def __init__(self, cfg: TrainConfig, learner: Learner, ring, rng: np.random.Generator):
         rl = cfg.rl
         self.cfg, self.learner, self.ring = cfg, learner, ring
-        self.env = dirl.VecEnv(cfg.run.track, num_envs=rl.num_envs, seed=cfg.run.seed, reward=cfg.run.reward,
+        self.env = dirl.VecEnv(**track_args(cfg.train_tracks), num_envs=rl.num_envs, seed=cfg.run.seed, reward=cfg.run.reward,
                                max_steps=rl.max_episode_steps * rl.action_repeat, random_start=rl.random_start,
                                image=True, image_size=tuple(cfg.run.image_size), action_repeat=rl.action_repeat)
         obs, _ = self.env.reset(seed=cfg.run.seed)

@@ -1,0 +1,219 @@
+"""`python -m dirl.experiments generalize`: one policy for many tracks, tested on TORCS tracks
+it never saw.
+
+Three disjoint sets of tracks (Debian's torcs-data must be installed: `DIRL_TORCS_DATA=1 bash
+scripts/setup.sh`):
+- training (`TRAIN_TRACKS`): the three built-in tracks and nine of torcs-data's;
+- validation (`VALID_TRACKS`): aalborg, ruudskogen, e-track-6, michigan. Every choice of the
+  runs is made on their selection starts: the DAgger round and DIRL's best.pt
+  (`eval.selection_tracks`);
+- test: every other torcs-data track. It is driven once, at the end, by the final
+  configuration, and nothing is chosen or tuned on it.
+
+Two runs of `dirl.train`, each in `<out>/runs/`:
+- `multi-track`: IL with DAgger from images over the training tracks in one multi-track batch
+  (`run.tracks`; the expert labels every car's state on its own track), then DIRL on the same
+  tracks in one multi-track batch;
+- `single-track`: the baseline, IL with DAgger on g-track-1 alone (the same IL settings, the
+  same choice on the validation tracks).
+
+Both are evaluated by the evaluation protocol (`dirl.learn.evaluate`: test starts, failures,
+distance before failure, a lap from the start line and from 4 lap points) on every track of the
+three sets. `generalize.md` says, track by track, whether each policy laps it from the start
+line, the share of each set it laps, and shows on a map of each test track how far each policy
+got from the start line. A study folder given again with `--out` reuses its finished runs and
+resumes an interrupted one (`dirl.train --resume`).
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+import dirl
+from dirl.learn import pipeline as P
+from dirl.learn.config import QUICK, TrainConfig, from_dict
+from dirl.learn.experiments import _merge
+from dirl.learn.report import plt, save_json, table
+
+TRAIN_TRACKS = ("dirl-speedway", "dirl-technical", "dirl-spirals", "g-track-1", "g-track-2", "g-track-3", "street-1",
+                "a-speedway", "alpine-2", "e-track-3", "forza", "wheel-1")
+VALID_TRACKS = ("aalborg", "ruudskogen", "e-track-6", "michigan")
+SINGLE_TRACK = "g-track-1"
+SETTINGS = {"il": {"num_envs": 12, "labels": 12_000, "max_updates": 2_000},
+            "eval": {"reference": False, "best": False}}
+"""What the experiment sets over `dirl.train`'s defaults: one IL car per training track and 4x
+the labels and updates of a round (12 tracks instead of one); no reference-driver search (its
+headroom is a single-track question); DIRL's final policy only (best.pt is kept, not driven on
+every track: the time)."""
+QUICK_SETS = (2, 1, 1)
+"""`--quick`: the first 2 training tracks, 1 validation and 1 test track, on `--quick` budgets."""
+POLICIES = (("single-track", "il", "IL, g-track-1 only"), ("multi-track", "il", "IL, multi-track"),
+            ("multi-track", "dirl", "DIRL, multi-track"))
+"""The policies reported: (run, policy of its evaluation, label)."""
+
+
+def test_tracks() -> list[str]:
+    """Every installed torcs-data track that is neither a training nor a validation track."""
+    torcs = [t for t in dirl.list_tracks() if t not in dirl.BUILTIN_TRACKS]
+    missing = [t for t in (*TRAIN_TRACKS, *VALID_TRACKS) if t not in dirl.BUILTIN_TRACKS and t not in torcs]
+    if missing:
+        raise SystemExit(f"generalize: torcs-data's tracks {', '.join(missing)} are not installed "
+                         "(DIRL_TORCS_DATA=1 bash scripts/setup.sh installs Debian's torcs-data)")
+    return sorted(t for t in torcs if t not in TRAIN_TRACKS and t not in VALID_TRACKS)
+
+
+def track_sets(quick: bool) -> dict[str, list[str]]:
+    sets = {"training": list(TRAIN_TRACKS), "validation": list(VALID_TRACKS), "test": test_tracks()}
+    if quick:
+        sets = {k: v[:n] for (k, v), n in zip(sets.items(), QUICK_SETS, strict=True)}
+    return sets
+
+
+def run_configs(sets: dict[str, list[str]], quick: bool, seed: int, out: Path, progress: bool) -> dict[str, TrainConfig]:
+    """The two runs' configs: the multi-track DIRL run and the single-track IL baseline."""
+    train = sets["training"]
+    evaluated = [t for t in (*sets["validation"], *sets["test"])]
+    common = {"run": {"seed": seed, "out": str(out / "runs"), "progress": progress},
+              "eval": {"selection_tracks": sets["validation"]}}
+    budgets = QUICK if quick else {}
+    il_cars = len(train) if quick else SETTINGS["il"]["num_envs"]
+    multi = from_dict(TrainConfig, _merge(SETTINGS, budgets, common, {
+        "run": {"algo": "dirl", "track": train[0], "tracks": train[1:]}, "il": {"num_envs": il_cars},
+        "rl": {"num_envs": max(len(train), (QUICK["rl"]["num_envs"] if quick else 32))},
+        "eval": {"tracks": evaluated}}))
+    single = from_dict(TrainConfig, _merge(SETTINGS, budgets, common, {
+        "run": {"algo": "dagger", "track": SINGLE_TRACK}, "il": {"num_envs": il_cars},
+        "eval": {"tracks": [t for t in (*train, *evaluated) if t != SINGLE_TRACK]}}))
+    return {"multi-track": multi, "single-track": single}
+
+
+def run_or_reuse(name: str, cfg: TrainConfig, out: Path) -> dict:
+    """A run of the study, in `<out>/runs/<name>`: reused when it has finished (its summary.json),
+    else trained, or resumed from its checkpoints when it was interrupted."""
+    import json
+
+    run_dir = out / "runs" / name
+    if (run_dir / "summary.json").is_file():
+        print(f"[generalize] reusing {run_dir}", flush=True)
+        return json.loads((run_dir / "summary.json").read_text()) | {"run_dir": str(run_dir)}
+    return P.run(cfg, resume=str(run_dir))
+
+
+def lap_rows(sets: dict[str, list[str]], summaries: dict[str, dict]) -> list[dict]:
+    """Per track and reported policy: its set and its evaluation row."""
+    rows = []
+    for kind, tracks in sets.items():
+        for t in tracks:
+            for run, policy, label in POLICIES:
+                r = next((r for r in summaries[run]["evaluation"] if r["track"] == t and r["policy"] == policy), None)
+                if r is not None:
+                    rows.append({"set": kind, "track": t, "label": label, **r})
+    return rows
+
+
+def shares(rows: list[dict], sets: dict[str, list[str]]) -> list[dict]:
+    """Per reported policy and set: how many tracks it laps from the start line."""
+    out = []
+    for _, _, label in POLICIES:
+        row = {"policy": label}
+        for kind in sets:
+            mine = [r for r in rows if r["label"] == label and r["set"] == kind]
+            lapped = sum(bool(r["start_line_lap"]) for r in mine)
+            row[kind] = f"{lapped}/{len(mine)} ({100 * lapped / max(1, len(mine)):.0f} %)" if mine else ""
+        out.append(row)
+    return out
+
+
+def plot_how_far(tracks: list[str], rows: list[dict], path: Path) -> Path:
+    """One small map per track: how far each policy drove from the start line (a cross: where it
+    left the road, a dot: the start line)."""
+    labels = [lab for _, _, lab in POLICIES]
+    colours = dict(zip(labels, ("tab:orange", "tab:blue", "tab:green"), strict=True))
+    cols = min(5, len(tracks))
+    nrows = -(-len(tracks) // cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(3.4 * cols, 3.4 * nrows + 0.6), squeeze=False)
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    for ax, t in zip(axes.ravel(), tracks, strict=False):
+        track = dirl.load_track(t)
+        c = track.centerline(2.0)[:, :2]
+        ax.plot(*np.vstack([c, c[:1]]).T, color="0.85", lw=3)
+        ax.plot(*c[0], "o", color="k", ms=4)
+        for j, lab in enumerate(labels):
+            r = next((r for r in rows if r["track"] == t and r["label"] == lab), None)
+            if r is None:
+                continue
+            n = int(np.clip(r["start_line_distance_m"] / 2.0, 1, len(c)))
+            ax.plot(*c[:n].T, color=colours[lab], lw=2.4 - 0.7 * j, label=lab)
+            if not r["start_line_lap"]:
+                ax.plot(*c[n - 1], "x", color=colours[lab], ms=7, mew=2)
+        ax.set_aspect("equal")
+        ax.set_title(f"{t} ({track.length / 1000:.1f} km)", fontsize=9)
+    handles, names = axes.ravel()[0].get_legend_handles_labels()
+    fig.legend(handles, names, loc="lower center", ncol=len(labels), fontsize=9)
+    fig.tight_layout(rect=(0, 0.6 / (3.4 * nrows + 0.6), 1, 1))
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dict], wall: float, quick: bool) -> Path:
+    rows = lap_rows(sets, summaries)
+    multi = summaries["multi-track"]["config"]
+    plots = [plot_how_far(sets["test"], rows, out / "test_tracks_map.png")]
+    for r in rows:
+        r["laps (line, points)"] = f"{'yes' if r['start_line_lap'] else 'no'}, {r['lap_points_lapped']}/{r['lap_points']}"
+        r["failures"] = f"{r['test_failures']}/{r['test_starts']}"
+        r["vs IL"] = (f"{r['paired_mean']:+.0f} [{r['paired_ci95'][0]:+.0f}, {r['paired_ci95'][1]:+.0f}]"
+                      if "vs" in r and r["label"] != POLICIES[0][2] else "")
+        r["line distance (m)"] = r["start_line_distance_m"]
+    per_track = []
+    for kind, tracks in sets.items():
+        for t in tracks:
+            row = {"set": kind, "track": t}
+            for _, _, lab in POLICIES:
+                r = next((r for r in rows if r["track"] == t and r["label"] == lab), None)
+                row[lab] = "" if r is None else ("laps" if r["start_line_lap"] else f"{r['start_line_distance_m']:.0f} m")
+            per_track.append(row)
+    timing = {name: s.get("timing_s", {}).get("total", float("nan")) for name, s in summaries.items()}
+    md = ["# One policy for many tracks", "",
+          f"Training tracks ({len(sets['training'])}): {', '.join(sets['training'])}.  ",
+          f"Validation tracks ({len(sets['validation'])}): {', '.join(sets['validation'])}: the DAgger rounds were chosen "
+          "on their selection starts (and DIRL's best.pt, kept in its run folder).  ",
+          f"Test tracks ({len(sets['test'])}): {', '.join(sets['test'])}: driven once, by the final configuration; "
+          "nothing was chosen or tuned on them.", "",
+          f"Multi-track run: IL with DAgger ({multi['il']['dagger_rounds']} rounds of {multi['il']['labels']:,} labels, "
+          f"{multi['il']['num_envs']} cars), then DIRL ({multi['rl']['steps']:,} env steps, {multi['rl']['num_envs']} cars), "
+          f"seed {multi['run']['seed']}. Single-track baseline: IL with DAgger on {SINGLE_TRACK} alone, the same IL "
+          "settings." + (" `--quick` budgets and track subsets: a smoke test, not a result." if quick else ""), "",
+          f"Wall time {wall / 60:.1f} min (" + ", ".join(f"{k} {v / 60:.1f} min" for k, v in timing.items()) + ").", "",
+          "## Laps from the start line", "",
+          table(shares(rows, sets), ["policy", "training", "validation", "test"]), "",
+          table(per_track, ["set", "track", *[lab for _, _, lab in POLICIES]]), "",
+          "`laps`: the drive from the start line completed a lap; otherwise how far it got before it failed (or the "
+          "drive's time ran out: one simulated second per 8 m of track and 60 s more).", "",
+          "## Every track, by the evaluation protocol", "",
+          table(rows, ["set", "track", "label", "test_return", "vs IL", "failures", "distance_before_failure_m",
+                       "laps (line, points)", "line distance (m)", "avg_speed_kmh"]), "",
+          f"From {multi['eval']['starts']} test starts a track ({multi['eval']['seconds']:g} s each, `evaluate.TEST_SEED`); "
+          "`vs IL`: the paired difference of returns to the multi-track IL policy (mean, bootstrap 95% CI). "
+          "The single-track baseline is compared with nothing here.", "",
+          "## How far each policy got on the test tracks", ""] + [f"![{p.stem}]({p.name})" for p in plots]
+    path = out / "generalize.md"
+    path.write_text("\n".join(md) + "\n")
+    save_json(out / "generalize.json", {"sets": sets, "rows": rows, "shares": shares(rows, sets), "wall_s": wall})
+    return path
+
+
+def run_generalize(out: Path, quick: bool = False, seed: int = 0, progress: bool = True) -> Path:
+    sets = track_sets(quick)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    cfgs = run_configs(sets, quick, seed, out, progress)
+    summaries = {name: run_or_reuse(name, cfg, out) for name, cfg in cfgs.items()}
+    return write_report(out, sets, summaries, time.perf_counter() - t0, quick)
+
+
+__all__ = ["run_generalize", "TRAIN_TRACKS", "VALID_TRACKS", "SINGLE_TRACK", "test_tracks"]
