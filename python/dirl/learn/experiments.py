@@ -34,8 +34,16 @@ from pathlib import Path
 import numpy as np
 
 import dirl
-from dirl.learn import pipeline as P
 from dirl.learn.config import QUICK, TrainConfig, from_dict, load_file
+from dirl.learn.distributed import (
+    Job,
+    RayOptions,
+    add_ray_arguments,
+    append_runs_section,
+    execute,
+    ray_options,
+    reserve_run_dir,
+)
 from dirl.learn.report import plot_learning_curves, read_csv, save_json, table
 
 
@@ -148,11 +156,33 @@ def load_study(out: Path) -> dict:
 
 
 def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int | None, progress: bool,
-              il_from: str = "", algos: tuple[str, ...] = PAPER_ALGOS, config: str = "", first_seed: int = 0) -> Path:
+              il_from: str = "", algos: tuple[str, ...] = PAPER_ALGOS, config: str = "", first_seed: int = 0,
+              ray: RayOptions | None = None, threads: int | None = None) -> Path:
+    """The `paper` study into `out`: its runs (`paper_jobs`), one after another or on Ray
+    (`ray`, `distributed.execute`), then experiment.md from every run of `out`."""
     shared = read_experiment_config(config) if config else {}
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     noise = from_dict(TrainConfig, _merge(shared, {"run": {"algo": "dirl"}})).noise
+    jobs = paper_jobs(tracks, seeds, quick, out, steps, progress, il_from, algos, shared, first_seed, noise)
+    outcomes = execute(jobs, ray, threads=threads, status_dir=out)
+    wall = time.perf_counter() - t0
+    notes = [f"Every RL run: {steps or 'the --quick'} env steps, exploration noise {noise:g}, and the settings of "
+             + (f"`{config}` ({', '.join(f'{k} = {v}' for k, v in _flat(shared).items())})" if config else "dirl.train's defaults")
+             + f"; {', '.join(DIRL_ONLY)} act on DIRL only. `dirl-no-anchor` is DIRL with rl.il_anchor = 0."
+             + (" DDPG from pixels has no frozen encoder, so its critic sees the image, not the true state "
+                "(rl.critic_sensors is off for it)." if _flat(shared).get("rl.critic_sensors") else "")]
+    path = write_experiment_report(out, tracks, load_study(out), wall, notes)
+    append_runs_section(path, outcomes)
+    return path
+
+
+def paper_jobs(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int | None, progress: bool,
+               il_from: str, algos: tuple[str, ...], shared: dict, first_seed: int, noise: float) -> list[Job]:
+    """The runs of `paper`, in the order a serial study runs them, each checked and given its
+    run folder under out/runs: per seed and track the IL stage, then the RL runs from it
+    (DDPG from pixels needs no IL stage)."""
+    jobs = []
     for seed in range(first_seed, first_seed + seeds):
         for ti, track in enumerate(tracks):
             base = _merge(QUICK if quick else {}, shared, {"run": {"track": track, "seed": seed, "out": str(out / "runs"),
@@ -164,24 +194,21 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
             il_cfg = _merge(base, {"run": {"algo": "dagger"}})
             if reuse is not None and reuse.is_file():
                 il_cfg = _merge(il_cfg, {"run": {"il_checkpoint": str(reuse)}})
-            il = P.run(from_dict(TrainConfig, il_cfg))
-            il_ck = il_cfg["run"].get("il_checkpoint") or str(Path(il["run_dir"]) / "il" / "il.pt")
-            jobs = [(a, "eq7") for a in PAPER_ALGOS if a in algos]
+            il_name = f"{track_label(track)} seed {seed} il"
+            il_dir = reserve_run_dir(il_cfg)
+            jobs.append(Job(il_name, il_cfg, il_dir))
+            il_ck = il_cfg["run"].get("il_checkpoint") or str(Path(il_dir) / "il" / "il.pt")
+            runs = [(a, "eq7") for a in PAPER_ALGOS if a in algos]
             if ti == 0 and "dirl" in algos:
-                jobs.append(("dirl", "eq6"))
-            for name, reward in jobs:
+                runs.append(("dirl", "eq6"))
+            for name, reward in runs:
                 cfg = _merge(base, ALGO_SETTINGS[name],
                              {"run": {"reward": reward, "il_checkpoint": il_ck if name != "ddpg" else ""},
                               "eval": {"il": False, "reference": False}},
                              {"rl": {"critic_sensors": False}} if name == "ddpg" else {})
-                P.run(from_dict(TrainConfig, cfg))
-    wall = time.perf_counter() - t0
-    notes = [f"Every RL run: {steps or 'the --quick'} env steps, exploration noise {noise:g}, and the settings of "
-             + (f"`{config}` ({', '.join(f'{k} = {v}' for k, v in _flat(shared).items())})" if config else "dirl.train's defaults")
-             + f"; {', '.join(DIRL_ONLY)} act on DIRL only. `dirl-no-anchor` is DIRL with rl.il_anchor = 0."
-             + (" DDPG from pixels has no frozen encoder, so its critic sees the image, not the true state "
-                "(rl.critic_sensors is off for it)." if _flat(shared).get("rl.critic_sensors") else "")]
-    return write_experiment_report(out, tracks, load_study(out), wall, notes)
+                jobs.append(Job(f"{track_label(track)} seed {seed} {name}{'' if reward == 'eq7' else '-' + reward}", cfg,
+                                reserve_run_dir(cfg), after=() if name == "ddpg" else (il_name,)))
+    return jobs
 
 
 def _pooled(diffs: list[np.ndarray]) -> dict:
@@ -427,38 +454,75 @@ def write_experiment_report(out: Path, tracks: list[str], runs: dict, wall: floa
     return path
 
 
-def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path,
-                 methods: tuple[str, ...] = ("dagger", "bc"), **il_options) -> Path:
+def il_study_run(job: Job, threads: int | None = None, listener=None) -> dict:
+    """One run of `il` (a `distributed.Job` function): DAgger or BC (`job.args["method"]`) by
+    `job.config` into `job.run_dir` with its rounds.csv, then its policy from the test starts.
+    A retried run reuses the stage's il.pt when it was written (a stage has no checkpoint
+    before). Returns {"row": the il.md row, "evaluation": the `evaluate.Evaluation`}."""
     from dirl.learn.dagger import run_dagger
-    from dirl.learn.evaluate import evaluate_policy, net_policy, paired_difference
+    from dirl.learn.evaluate import evaluate_policy, net_policy
     from dirl.learn.report import write_csv
+    from dirl.learn.split import load_il_checkpoint
+
+    if threads:
+        import torch
+
+        torch.set_num_threads(threads)
+    cfg, method, run = from_dict(TrainConfig, job.config), job.args["method"], Path(job.run_dir)
+    t1 = time.perf_counter()
+    if (run / "il.pt").is_file():
+        net, ck = load_il_checkpoint(run / "il.pt")
+        res = {"net": net, "rounds": ck.get("rounds", [])}
+    else:
+        log = _round_logger(f"{track_label(cfg.run.track)} {method}")
+        res = run_dagger(cfg, run, progress=log if listener is None else lambda st, s: (listener(st, s), log(st, s)))
+    write_csv(run / "rounds.csv", res["rounds"])
+    ev = evaluate_policy(net_policy(res["net"]), cfg.run.track, method, reward=cfg.run.reward, starts=cfg.eval.starts,
+                         seconds=cfg.eval.seconds, image_size=cfg.run.image_size, lap_steps=cfg.eval.steps)
+    sm = ev.summary()
+    sel = next(r for r in res["rounds"] if r["selected"])
+    return {"evaluation": ev, "row": {
+        "track": track_label(cfg.run.track), "method": method, "seed": cfg.run.seed, "labels": res["rounds"][-1]["labels"],
+        "selected round": sel["round"], "test return": sm["test_return"],
+        "test starts completed": f"{sm['test_starts'] - sm['test_failures']}/{sm['test_starts']}",
+        "distance before failure (m)": sm["distance_before_failure_m"],
+        "laps (line, points)": f"{'yes' if sm['start_line_lap'] else 'no'}, {sm['lap_points_lapped']}/4",
+        "wall (s)": time.perf_counter() - t1}}
+
+
+def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path,
+                 methods: tuple[str, ...] = ("dagger", "bc"), ray: RayOptions | None = None, threads: int | None = None,
+                 **il_options) -> Path:
+    """The `il` study into `out`: one `il_study_run` per seed, track and method, one after
+    another or on Ray (`ray`), then il.md."""
+    from dirl.learn.evaluate import paired_difference
 
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    rows, evs = [], {}
+    jobs = []
     for seed in range(seeds):
         for track in tracks:
             for method, beta0, decay in (("dagger", 0.5, 0.5), ("bc", 1.0, 1.0)):
                 if method not in methods:
                     continue
-                cfg = from_dict(TrainConfig, _merge(QUICK if quick else {}, {"run": {"track": track, "seed": seed},
-                                                       "il": {"beta0": beta0, "beta_decay": decay, **il_options}}))
-                t1 = time.perf_counter()
-                res = run_dagger(cfg, out / f"{track_label(track)}__{method}__{seed}",
-                                 progress=_round_logger(f"{track_label(track)} {method}"))
-                write_csv(out / f"{track_label(track)}__{method}__{seed}" / "rounds.csv", res["rounds"])
-                ev = evaluate_policy(net_policy(res["net"]), track, method, reward=cfg.run.reward, starts=cfg.eval.starts,
-                                     seconds=cfg.eval.seconds, image_size=cfg.run.image_size, lap_steps=cfg.eval.steps)
-                evs[(seed, track, method)] = ev
-                sm = ev.summary()
-                sel = next(r for r in res["rounds"] if r["selected"])
-                rows.append({"track": track_label(track), "method": method, "seed": seed, "labels": res["rounds"][-1]["labels"],
-                             "selected round": sel["round"], "test return": sm["test_return"],
-                             "test starts completed": f"{sm['test_starts'] - sm['test_failures']}/{sm['test_starts']}",
-                             "distance before failure (m)": sm["distance_before_failure_m"],
-                             "laps (line, points)": f"{'yes' if sm['start_line_lap'] else 'no'}, {sm['lap_points_lapped']}/4",
-                             "wall (s)": time.perf_counter() - t1})
-                save_json(out / "il.json", {"rows": rows})
+                cfg = _merge(QUICK if quick else {}, {"run": {"track": track, "seed": seed},
+                                                      "il": {"beta0": beta0, "beta_decay": decay, **il_options}})
+                from_dict(TrainConfig, cfg)  # checked before anything runs
+                jobs.append(Job(f"{track_label(track)} {method} seed {seed}", cfg,
+                                str(out / f"{track_label(track)}__{method}__{seed}"), fn="dirl.learn.experiments:il_study_run",
+                                args={"method": method}))
+    index = {j.name: i for i, j in enumerate(jobs)}
+    done: dict[int, dict] = {}
+
+    def finished(job: Job, oc) -> None:
+        if oc.status == "done":
+            done[index[job.name]] = oc.result
+            save_json(out / "il.json", {"rows": [done[i]["row"] for i in sorted(done)]})
+
+    outcomes = execute(jobs, ray, threads=threads, status_dir=out, on_done=finished)
+    rows = [done[i]["row"] for i in sorted(done)]
+    evs = {(j.config["run"]["seed"], j.config["run"]["track"], j.args["method"]): done[i]["evaluation"]
+           for i, j in enumerate(jobs) if i in done}
     wall = time.perf_counter() - t0
     wins = []
     for seed in range(seeds):
@@ -485,6 +549,7 @@ def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path,
           f"{len(wins)} (track, seed) pairs."]
     path = out / "il.md"
     path.write_text("\n".join(md) + "\n")
+    append_runs_section(path, outcomes)
     return path
 
 
@@ -518,7 +583,13 @@ def main(argv: list[str] | None = None) -> None:
                    "(rl.il_anchor* act on DIRL only)")
     p.add_argument("--out", default="", help="output folder (default runs/experiments/paper__<timestamp>)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True)
+    p.add_argument("--threads", type=int, default=None, help="PyTorch threads of each run (default: every core; "
+                   "with --ray, the run's --ray-cpus)")
+    add_ray_arguments(p)
     a = p.parse_args(argv)
+    ray = ray_options(a)
+    if ray is not None and a.experiment == "report":
+        p.error("report: --ray runs a study's runs; report only reads them")
     from dirl.learn.nets import flush_denormals
 
     flush_denormals()
@@ -537,13 +608,15 @@ def main(argv: list[str] | None = None) -> None:
         path = write_experiment_report(Path(a.out), tracks, runs, 0.0, ["Rebuilt from the study folder's runs."])
     elif a.experiment == "il":
         opts = {k: v for k, v in (("dagger_rounds", a.dagger_rounds), ("expert_speed", a.expert_speed)) if v is not None}
-        path = run_il_study(tracks, a.seeds, a.quick, out, tuple(m.strip() for m in a.methods.split(",")), **opts)
+        path = run_il_study(tracks, a.seeds, a.quick, out, tuple(m.strip() for m in a.methods.split(",")), ray, a.threads,
+                            **opts)
     else:
         algos = tuple(x.strip() for x in a.algos.split(",") if x.strip())
         if unknown := [x for x in algos if x not in PAPER_ALGOS]:
             p.error(f"--algos: unknown {', '.join(unknown)}; expected some of {', '.join(PAPER_ALGOS)}")
         steps = a.steps or (None if a.quick else PAPER_STEPS)
-        path = run_paper(tracks, a.seeds, a.quick, out, steps, a.progress, a.il_from, algos, a.config, a.first_seed)
+        path = run_paper(tracks, a.seeds, a.quick, out, steps, a.progress, a.il_from, algos, a.config, a.first_seed,
+                         ray, a.threads)
     print(f"[dirl] experiment report: {path}")
 
 
