@@ -8,6 +8,7 @@ import copy
 import io
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -274,6 +275,16 @@ def test_n_step_returns_are_per_car_when_cars_end_at_different_times():
     assert got == {0.0: (1 + 0.5 * 2, True, 2.0), 1.0: (2.0, True, 2.0), 100.0: (10 + 0.5 * 20, False, 102.0)}
     out = acc.add(np.array([1]), o(102), a[:1], np.array([40.0]), np.array([False]), np.array([False]), o(103))
     assert out[0][:, 0].tolist() == [101.0] and out[2].tolist() == [20 + 0.5 * 40]
+
+
+def test_the_options_table_of_the_docs_is_the_config_tree():
+    from dirl.learn.config import option_names
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+    import options_table
+
+    assert options_table.documented() == options_table.table(), "run python scripts/options_table.py --write"
+    assert len(options_table.table().splitlines()) == 2 + len(option_names())
 
 
 def test_config_every_option_round_trips_through_toml_and_is_in_help(tmp_path):
