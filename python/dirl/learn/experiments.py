@@ -23,6 +23,9 @@ the reference driver, failures and laps. Writes `experiment.md` (claims, tables,
 same labels per round, the same training after each round, the same selection starts for the
 choice of the round; only who drives while the expert labels differs. Both are then evaluated
 from the test starts. Writes `il.md`.
+
+`generalize` trains one policy on twelve tracks and tests it on every other torcs-data track
+(`dirl.learn.generalize`). Writes `generalize.md`.
 """
 from __future__ import annotations
 
@@ -565,12 +568,13 @@ def _round_logger(what: str):
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m dirl.experiments", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("experiment", choices=["paper", "il", "report"],
-                   help="report: rebuild experiment.md from the runs of the study folder --out")
+    p.add_argument("experiment", choices=["paper", "il", "generalize", "report"],
+                   help="generalize: one policy for many tracks (dirl.learn.generalize); "
+                   "report: rebuild experiment.md from the runs of the study folder --out")
     p.add_argument("--quick", action="store_true", help="tiny budgets (a few minutes; CI runs this)")
-    p.add_argument("--seeds", type=int, default=3, help="IL seeds per track (paper), seeds (il)")
+    p.add_argument("--seeds", type=int, default=3, help="IL seeds per track (paper), seeds (il); generalize: one seed")
     p.add_argument("--first-seed", type=int, default=0, help="paper: the seeds are first-seed .. first-seed + seeds - 1; "
-                   "the report covers every run of --out, so a second invocation adds seeds to a study")
+                   "the report covers every run of --out, so a second invocation adds seeds to a study; generalize: the seed")
     p.add_argument("--tracks", default="", help="comma-separated tracks (default: g-track-1 or dirl-speedway, dirl-technical, dirl-spirals)")
     p.add_argument("--steps", type=int, default=0, help=f"paper: RL env steps per run (default {PAPER_STEPS:,}; --quick: a few hundred)")
     p.add_argument("--methods", default="dagger,bc", help="il: dagger, bc or both")
@@ -606,6 +610,10 @@ def main(argv: list[str] | None = None) -> None:
             p.error(f"report: no runs under {a.out}/runs")
         tracks = [t.strip() for t in a.tracks.split(",") if t.strip()] or list(dict.fromkeys(t for _, t, _ in runs))
         path = write_experiment_report(Path(a.out), tracks, runs, 0.0, ["Rebuilt from the study folder's runs."])
+    elif a.experiment == "generalize":
+        from dirl.learn.generalize import run_generalize
+
+        path = run_generalize(out, a.quick, a.first_seed, a.progress)
     elif a.experiment == "il":
         opts = {k: v for k, v in (("dagger_rounds", a.dagger_rounds), ("expert_speed", a.expert_speed)) if v is not None}
         path = run_il_study(tracks, a.seeds, a.quick, out, tuple(m.strip() for m in a.methods.split(",")), ray, a.threads,
