@@ -5,7 +5,8 @@
 #      asks for it under CI=true, where tests/test_tracks.py must check every one),
 #   2. a Python virtual environment (default .venv, or $DIRL_VENV) with the Python packages
 #      that pyproject.toml declares, with the extras `learn` and `test` (so that the main job,
-#      `pytest`, `maturin develop`, `cargo test` and `cargo bench` all work after it),
+#      `pytest`, `maturin develop`, `cargo test` and `cargo bench` all work after it), or those
+#      of $DIRL_EXTRAS (scripts/test.sh adds `ray`, which the tests of the Ray studies need),
 #   3. the Rust extension `dirl._core`, built by maturin in release mode into that venv
 #      (cargo rebuilds only what changed; set CARGO_TARGET_DIR to share builds between clones).
 # A second run on the same machine takes seconds.
@@ -41,7 +42,7 @@ if [ ! -x "$VENV/bin/python" ]; then
     log "creating virtual environment $VENV"
     "$PY" -m venv "$VENV"
 fi
-EXTRAS=learn,test
+EXTRAS="${DIRL_EXTRAS:-learn,test}"
 if ! "$VENV/bin/python" -c "import maturin" 2>/dev/null; then
     mapfile -t build_requires < <("$VENV/bin/python" -c 'import tomllib
 print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["build-system"]["requires"]))')

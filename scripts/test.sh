@@ -8,6 +8,8 @@ cd "$ROOT"
 ci="${CI:-}"
 # Under CI the tests of every torcs-data track must run, not skip: setup installs the package.
 case "${ci,,}" in 1|true|yes) export DIRL_TORCS_DATA=1 ;; esac
+# The tests of the Ray studies (tests/test_ray.py) need the `ray` extra; the main job does not.
+export DIRL_EXTRAS="${DIRL_EXTRAS:-learn,test,ray}"
 bash scripts/setup.sh
 VENV="${DIRL_VENV:-$ROOT/.venv}"
 echo "[test] cargo clippy (warnings are errors)"
