@@ -592,8 +592,8 @@ def main(argv: list[str] | None = None) -> None:
     add_ray_arguments(p)
     a = p.parse_args(argv)
     ray = ray_options(a)
-    if ray is not None and a.experiment == "report":
-        p.error("report: --ray runs a study's runs; report only reads them")
+    if ray is not None and a.experiment not in ("paper", "il"):
+        p.error(f"{a.experiment}: --ray runs the studies paper and il (report only reads a study's runs)")
     from dirl.learn.nets import flush_denormals
 
     flush_denormals()
