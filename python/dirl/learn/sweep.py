@@ -15,7 +15,7 @@ instead (`round`, `labels` and the same figures).
 The file (configs/sweep-example.toml is one):
 
     name = "anchor"            # Tune's experiment name (default: the file's name and the time)
-    storage = "runs/sweeps"    # Tune's storage_path: a local or shared folder, or a URI Tune takes
+    storage = "runs/sweeps"    # Tune's storage_path: a folder every node sees (local, a shared mount)
     quick = false              # dirl.train's --quick budgets under [config]
     samples = 1                # Tune's num_samples: random draws (with a grid: the grid this many times)
     metric = "score"           # score, selection_return, selection_failures, laps, distance_m
@@ -227,8 +227,12 @@ def load_sweep(path: str | Path, quick: bool | None = None, storage: str | None 
         raise ValueError(f"{path}: cpus_per_trial = {cpus!r}: a number > 0")
     if gpus is not None and not (isinstance(gpus, (int, float)) and 0 <= gpus <= 1):
         raise ValueError(f"{path}: gpus_per_trial = {gpus!r}: a share in [0, 1]")
+    storage = storage or d.get("storage", "runs/sweeps")
+    if "://" in str(storage):
+        raise ValueError(f"{path}: storage {storage!r}: a folder every node sees (a local disk for one machine, a "
+                         "shared mount for a cluster); the trials write their run folders and checkpoints in place")
     sweep = Sweep(name=name or d.get("name") or f"{path.stem}__{time.strftime('%Y%m%d-%H%M%S')}",
-                  storage=storage or d.get("storage", "runs/sweeps"), base=base_dict, grid=grid, random=rand,
+                  storage=str(storage), base=base_dict, grid=grid, random=rand,
                   samples=samples, metric=metric, mode=mode, cpus_per_trial=float(cpus),
                   gpus_per_trial=None if gpus is None else float(gpus), retries=retries, max_concurrent=conc,
                   scheduler=sched)
@@ -262,7 +266,7 @@ def _trial_dirname(trial) -> str:
 
 
 def _storage_root(sweep: Sweep) -> str:
-    return sweep.storage if "://" in sweep.storage else str(Path(sweep.storage).resolve())
+    return str(Path(sweep.storage).resolve())
 
 
 def _metrics(stage: str, s: dict) -> dict | None:
@@ -292,7 +296,7 @@ def _trial(params: dict, base: dict, runs: str, threads: int) -> None:
 
     flush_denormals()
     ctx = tune.get_context()
-    run = Path(runs) / ctx.get_trial_id() if "://" not in runs else Path(ctx.get_trial_dir()) / "run"
+    run = Path(runs) / ctx.get_trial_id()
     run.mkdir(parents=True, exist_ok=True)
     with open(run / "tries.jsonl", "a") as f:
         f.write(json.dumps({"pid": os.getpid(), "time": time.time(), "params": params}) + "\n")
@@ -358,9 +362,9 @@ def _trial_rows(sweep: Sweep, results, runs: str) -> list[dict]:
     for r in results:
         m = r.metrics or {}
         trial_id = Path(r.path).name
-        run = Path(runs) / trial_id if "://" not in runs else None
+        run = Path(runs) / trial_id
         config = r.config
-        if config is None and run is not None and (run / "tries.jsonl").is_file():  # no report: the params it ran with
+        if config is None and (run / "tries.jsonl").is_file():  # no report: the params it ran with
             config = json.loads((run / "tries.jsonl").read_text().splitlines()[0])["params"]
         params = {k: (config or {}).get(k) for k in (*sweep.grid, *sweep.random)}
         best = None
@@ -368,18 +372,15 @@ def _trial_rows(sweep: Sweep, results, runs: str) -> list[dict]:
         if df is not None and len(df) and sweep.metric in df:
             i = df[sweep.metric].idxmax() if better is max else df[sweep.metric].idxmin()
             best = df.loc[i]
-        err_file = run / "error.txt" if run is not None else None
-        if err_file is not None and err_file.is_file():
-            status, note = "failed", err_file.read_text().strip().splitlines()[-1]
+        if (run / "error.txt").is_file():
+            status, note = "failed", (run / "error.txt").read_text().strip().splitlines()[-1]
         elif r.error is not None:
             status, note = "failed", str(r.error).strip().splitlines()[-1]
-        elif run is not None and (run / "summary.json").is_file():
+        elif (run / "summary.json").is_file():
             status, note = "done", ""
         else:
             status, note = "stopped", "stopped early by the scheduler"
-        tries = 0
-        if run is not None and (run / "tries.jsonl").is_file():
-            tries = len((run / "tries.jsonl").read_text().splitlines())
+        tries = len((run / "tries.jsonl").read_text().splitlines()) if (run / "tries.jsonl").is_file() else 0
         rows.append({"trial": trial_id, "status": status, **params, "tries": tries,
                      "test drives": int(m.get("training_iteration", 0)), "env steps": m.get("env_steps", ""),
                      f"best {sweep.metric}": float(best[sweep.metric]) if best is not None else "",
@@ -388,7 +389,7 @@ def _trial_rows(sweep: Sweep, results, runs: str) -> list[dict]:
                      "best at env steps": int(best["env_steps"]) if best is not None and "env_steps" in best else "",
                      "last selection return": m.get("selection_return", ""),
                      "last selection failures": m.get("selection_failures", ""), "last laps": m.get("laps", ""),
-                     "run folder": str(run) if run is not None else r.path, "note": note})
+                     "run folder": str(run), "note": note})
     key = f"best {sweep.metric}"
     sign = -1 if sweep.mode == "max" else 1
     rows.sort(key=lambda r: (r[key] == "", sign * r[key] if r[key] != "" else 0))
