@@ -97,8 +97,9 @@ def run_or_reuse(name: str, cfg: TrainConfig, out: Path) -> dict:
     run_dir = out / "runs" / name
     if (run_dir / "summary.json").is_file():
         print(f"[generalize] reusing {run_dir}", flush=True)
-        return json.loads((run_dir / "summary.json").read_text()) | {"run_dir": str(run_dir)}
-    return P.run(cfg, resume=str(run_dir))
+    else:
+        P.run(cfg, resume=str(run_dir))
+    return json.loads((run_dir / "summary.json").read_text()) | {"run_dir": str(run_dir)}
 
 
 def lap_rows(sets: dict[str, list[str]], summaries: dict[str, dict]) -> list[dict]:
