@@ -137,3 +137,19 @@ def test_generalize_quick_writes_its_report_and_reuses_finished_runs(tmp_path):
     assert again.stdout.count("[generalize] reusing") == 2
     rows = json.loads((out / "generalize.json").read_text())["rows"]
     assert json.dumps(rows) == json.dumps(report["rows"])  # the same figures (NaN included), not retrained
+
+
+def test_il_visual_randomization_changes_the_collected_images_deterministically():
+    from dirl.learn.data import collect_env
+
+    def first_images(strength, seed=0):
+        env = collect_env(["dirl-speedway", "dirl-technical"], 2, seed, "eq7", 0.0, 0.7, (32, 32), strength)
+        return env.observe()[0]["image"].copy(), env.observe()[0]["sensors"].copy()
+
+    plain, s_plain = first_images(0.0)
+    looks, s_looks = first_images(1.0)
+    assert np.array_equal(s_plain, s_looks)  # the same states: only the look differs
+    assert not np.array_equal(plain, looks)
+    assert np.array_equal(looks[0], first_images(1.0)[0][0])  # the same seed, the same looks
+    with pytest.raises(ValueError, match="il.visual_randomization"):
+        from_dict(TrainConfig, {"il": {"visual_randomization": 1.5}})

@@ -103,6 +103,9 @@ class ILConfig:
     batch_size: int = 64
     lr: float = 1e-3
     """Adam's learning rate."""
+    visual_randomization: float = 0.0
+    """Strength in [0, 1] of the collecting cars' visual domain randomisation: colours,
+    brightness, sky, light and camera jitter drawn per car and episode (docs/rendering.md; 0: off)."""
     affordances: float = 0.0
     """Weight of an affordance loss: the features also learn the speed, trackPos, angle and
     distance to the next curve (0: off)."""
@@ -116,6 +119,8 @@ class ILConfig:
         _check(_finite(self.perturb) and 0 <= self.perturb <= 1, "il.perturb", "must be in [0, 1]")
         _check(_finite(self.expert_speed) and 0 < self.expert_speed <= 1, "il.expert_speed", "must be in (0, 1]")
         _check(_finite(self.lr) and self.lr > 0, "il.lr", "must be > 0")
+        _check(_finite(self.visual_randomization) and 0 <= self.visual_randomization <= 1, "il.visual_randomization",
+               f"must be in [0, 1], got {self.visual_randomization}")
         _check(_finite(self.affordances) and self.affordances >= 0, "il.affordances", f"must be a finite number >= 0, got {self.affordances}")
 
 

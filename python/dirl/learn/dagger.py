@@ -92,7 +92,8 @@ def run_dagger(cfg: TrainConfig, out_dir: Path | None = None, progress: Progress
     rng = np.random.default_rng(run.seed)
     device = pick_device(run.device)
     net = ILNet(NetConfig(image_size=tuple(run.image_size), affordances=len(AFFORDANCES) if il.affordances > 0 else 0)).to(device)
-    env = collect_env(cfg.train_tracks, il.num_envs, run.seed, run.reward, il.perturb, il.expert_speed, run.image_size)
+    env = collect_env(cfg.train_tracks, il.num_envs, run.seed, run.reward, il.perturb, il.expert_speed, run.image_size,
+                      il.visual_randomization)
     act = net_policy(net, device)
     images = np.zeros((0, 3, *run.image_size), np.uint8)
     actions = np.zeros((0, 3), np.float32)

@@ -32,13 +32,15 @@ def affordance_targets(sensors: np.ndarray, names: list[str]) -> np.ndarray:
 
 
 def collect_env(tracks, num_envs: int, seed: int, reward: str, perturb: float, expert_speed: float,
-                image_size=(64, 64)) -> dirl.VecEnv:
+                image_size=(64, 64), visual_randomization: float = 0.0) -> dirl.VecEnv:
     """The collecting cars, on one track or round-robin on several: random, perturbed starts,
-    so that the data covers recoveries."""
+    so that the data covers recoveries; with `visual_randomization` > 0 each car's look is
+    drawn per episode."""
     from dirl.learn.config import track_args
 
     env = dirl.VecEnv(**track_args(tracks), num_envs=num_envs, seed=seed, reward=reward, max_steps=3000, random_start=True,
-                      perturb=perturb, image=True, image_size=tuple(image_size), expert_speed=expert_speed)
+                      perturb=perturb, image=True, image_size=tuple(image_size), expert_speed=expert_speed,
+                      visual_randomization=visual_randomization or None)
     env.reset(seed=seed)
     return env
 
