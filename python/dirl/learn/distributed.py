@@ -27,8 +27,8 @@ have finished, so a study fills every CPU Ray has. Then:
   were retried or failed.
 
 Run folders must be on a filesystem every Ray worker sees at the same path: the local disk
-with a one-machine Ray (the default: `ray.init` on this machine, loopback only), a shared
-mount (NFS, ...) on a cluster (docs/distributed.md).
+with a one-machine Ray (the default: `ray.init` on this machine, its node address 127.0.0.1),
+a shared mount (NFS, ...) on a cluster (docs/distributed.md).
 """
 from __future__ import annotations
 
@@ -89,7 +89,7 @@ class RayOptions:
     """Where and how a study's runs go on Ray."""
 
     address: str = ""
-    """"": start a Ray on this machine (loopback only, no dashboard); `auto`: the cluster this
+    """"": start a Ray on this machine (node address 127.0.0.1, no dashboard); `auto`: the cluster this
     machine belongs to (`ray start`); `ray://host:10001`: a cluster by Ray Client."""
     cpus_per_run: float = 1.0
     """CPUs a run declares (Ray's `num_cpus`); its PyTorch threads are this many (at least 1)."""
