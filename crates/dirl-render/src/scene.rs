@@ -11,7 +11,7 @@
 use bytemuck::{Pod, Zeroable};
 use dirl_sim::Track;
 use dirl_sim::physics::barrier_offsets;
-use dirl_sim::track::{BarrierStyle, BorderStyle, CenterPose, SegmentLook, SideLook};
+use dirl_sim::track::{BarrierStyle, BorderStyle, CenterPose, SegmentLook, SideLook, DEFAULT_WALL_BORDER_HEIGHT};
 
 /// Target length of a chunk along the track (m).
 pub const CHUNK_LENGTH: f64 = 20.0;
@@ -787,7 +787,8 @@ fn cross_section(b: &mut Builder, track: &Track, p0: &CenterPose, p1: &CenterPos
         let mut l0 = half;
         let mut l1 = half;
         if let Some((style, width, height, color)) = s.border {
-            // The border lies within the physics run-off (see docs/rendering.md).
+            // The border lies between the road edge and the side, where physics has it (the
+            // barrier stands beyond both); `min` only guards against rounding.
             let (k0, k1) = (half + width.min(w0), half + width.min(w1));
             b.class = match style {
                 BorderStyle::Curb => SurfaceClass::Kerb,
@@ -795,7 +796,7 @@ fn cross_section(b: &mut Builder, track: &Track, p0: &CenterPose, p1: &CenterPos
                 BorderStyle::Plan => SurfaceClass::Side,
             };
             if style == BorderStyle::Wall {
-                let h = if height > 0.0 { height } else { BARRIER_HEIGHT };
+                let h = if height > 0.0 { height } else { DEFAULT_WALL_BORDER_HEIGHT };
                 let (e0, e1) = (|z| surface(p0, sign * half, z), |z| surface(p1, sign * half, z));
                 b.quad(e0(0.0), e1(0.0), e1(h), e0(h), color, toward_road);
                 let top = |p: &CenterPose, l: f64| surface(p, sign * l, h);

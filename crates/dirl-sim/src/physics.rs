@@ -1,5 +1,6 @@
-//! One rapier world per car: the road surface and the barriers of the track as fixed
-//! triangle meshes (shared between all worlds: rapier's shapes are reference-counted), and
+//! One rapier world per car: the road surface, the barriers of the track and the walls of its
+//! `wall` borders as fixed triangle meshes (shared between all worlds: rapier's shapes are
+//! reference-counted), and
 //! the car as a chassis rigid body driven by rapier's `DynamicRayCastVehicleController`
 //! (four ray-cast wheels with suspension and a friction-circle tyre limit).
 //!
@@ -12,7 +13,7 @@ use rapier3d::control::{DynamicRayCastVehicleController, WheelTuning};
 use rapier3d::prelude::*;
 
 use crate::car::{CarSpec, AIR_DENSITY, GRAVITY};
-use crate::track::{Track, DEFAULT_BARRIER_OFFSET};
+use crate::track::{CenterPose, Track};
 
 const GROUP_CHASSIS: Group = Group::GROUP_1;
 const GROUP_ROAD: Group = Group::GROUP_2;
@@ -45,14 +46,72 @@ pub struct TrackShapes {
     walls: Vec<SharedShape>,
 }
 
-/// Lateral position of the barrier on each side (m from the centre line, left positive).
-pub fn barrier_offsets(track: &Track, p: &crate::track::CenterPose) -> (f64, f64) {
+/// Lateral position of the barrier on each side (m from the centre line, left positive):
+/// beyond the border and the side, where TORCS puts it (road edge + border width + side
+/// width; at the road edge where both are 0). Every barrier stops cars, whatever its style.
+pub fn barrier_offsets(track: &Track, p: &CenterPose) -> (f64, f64) {
     let half = track.width() / 2.0;
-    let off = |side: f64, wall: bool| if wall && side > 0.0 { side } else { DEFAULT_BARRIER_OFFSET.max(side) };
-    (half + off(p.left_side, p.left_wall), -(half + off(p.right_side, p.right_wall)))
+    (half + p.left_border + p.left_side, -(half + p.right_border + p.right_side))
 }
 
-fn surface_point(p: &crate::track::CenterPose, lateral: f64, dz: f64) -> Vector {
+/// The wall of a `wall` border, at one station.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BorderWall {
+    /// Where it stands: the road edge (m from the centre line, left positive).
+    pub lateral: f64,
+    /// Its top above the road (m).
+    pub height: f64,
+}
+
+/// The walls of `wall` borders on each side (left, right); `None` where the border is not a
+/// wall. They stop cars at the road edge, in front of the side and the barrier.
+pub fn border_walls(track: &Track, p: &CenterPose) -> (Option<BorderWall>, Option<BorderWall>) {
+    let half = track.width() / 2.0;
+    let wall = |lateral: f64| move |height: f64| BorderWall { lateral, height };
+    (p.left_border_wall.map(wall(half)), p.right_border_wall.map(wall(-half)))
+}
+
+/// Vertical strips along the stations where `wall` gives a (lateral, top) position, from
+/// [`WALL_BOTTOM`] to that top, in pieces of `per_piece` stations; a strip ends where `wall`
+/// gives `None`.
+fn wall_strips(track: &Track, per_piece: usize, wall: impl Fn(&CenterPose) -> Option<(f64, f64)>) -> Vec<SharedShape> {
+    let st = track.stations();
+    let n = st.len();
+    let mut out = Vec::new();
+    let mut verts: Vec<Vector> = Vec::new();
+    let flush = |verts: &mut Vec<Vector>, out: &mut Vec<SharedShape>| {
+        let m = verts.len() / 2;
+        if m >= 2 {
+            let tris: Vec<[u32; 3]> = (0..m as u32 - 1)
+                .flat_map(|j| {
+                    let (a, b) = (2 * j, 2 * (j + 1));
+                    [[a, b, b + 1], [a, b + 1, a + 1]]
+                })
+                .collect();
+            out.push(SharedShape::trimesh(std::mem::take(verts), tris).expect("wall mesh"));
+        }
+        verts.clear();
+    };
+    for k in 0..=n {
+        let p = &st[k % n];
+        match wall(p) {
+            Some((lat, top)) => {
+                verts.push(surface_point(p, lat, WALL_BOTTOM));
+                verts.push(surface_point(p, lat, top));
+                if verts.len() / 2 > per_piece {
+                    let last = [verts[verts.len() - 2], verts[verts.len() - 1]];
+                    flush(&mut verts, &mut out);
+                    verts.extend(last);
+                }
+            }
+            None => flush(&mut verts, &mut out),
+        }
+    }
+    flush(&mut verts, &mut out);
+    out
+}
+
+fn surface_point(p: &CenterPose, lateral: f64, dz: f64) -> Vector {
     let (nx, ny) = (-p.heading.sin(), p.heading.cos());
     Vector::new(
         (p.x + nx * lateral) as f32,
@@ -111,6 +170,10 @@ impl TrackShapes {
             walls.push(SharedShape::trimesh(verts, tris).expect("barrier mesh"));
             i = end;
         }
+        // The walls of `wall` borders, at the road edges.
+        let at = |w: Option<BorderWall>| w.map(|w| (w.lateral, w.height));
+        walls.extend(wall_strips(track, per_piece, |p| at(border_walls(track, p).0)));
+        walls.extend(wall_strips(track, per_piece, |p| at(border_walls(track, p).1)));
         TrackShapes { road, walls }
     }
 }

@@ -117,8 +117,12 @@ pub struct Geometry {
     pub closure_gap: f64,
 }
 
+/// A segment's side widths at its start and end, as TORCS's loaders resolve them: `start
+/// width`, else where the previous segment's side ended; `end width`, else `width`, else the
+/// start width. So a segment that gives only `width` widens (or narrows) its side linearly
+/// from the previous end to `width`.
 fn resolve_side(spec: &SideSpec, prev_end: f64) -> [f64; 2] {
-    let start = spec.start_width.or(spec.width).unwrap_or(prev_end);
+    let start = spec.start_width.unwrap_or(prev_end);
     let end = spec.end_width.or(spec.width).unwrap_or(start);
     [start, end]
 }
@@ -143,9 +147,10 @@ pub fn build(spec: &TrackSpec, source: &str) -> Result<Geometry> {
     let mut s_total = 0.0f64;
     let (mut zel, mut zer) = (0.0f64, 0.0f64);
     let (mut etgtl, mut etgtr) = (0.0f64, 0.0f64);
-    // Main-track sides: TORCS's default side width is 0; walls where the main track has them.
-    let mut left_end = resolve_side(&spec.left_side, 0.0)[1];
-    let mut right_end = resolve_side(&spec.right_side, 0.0)[1];
+    // Main-track sides: TORCS reads only their `width` (default 0), where the first segment's
+    // sides start; walls where the main track has them.
+    let mut left_end = spec.left_side.width.unwrap_or(0.0);
+    let mut right_end = spec.right_side.width.unwrap_or(0.0);
     let main_left_wall = is_wall(&spec.left_barrier, true);
     let main_right_wall = is_wall(&spec.right_barrier, true);
     let (mut left_wall, mut right_wall) = (main_left_wall, main_right_wall);

@@ -21,8 +21,9 @@ pub const DEFAULT_CURVE_RADIUS_THRESHOLD: f64 = 500.0;
 pub const D1_CAP: f64 = 200.0;
 /// Spacing of the station table used for projection and meshes (at most, m).
 const STATION_SPACING: f64 = 1.0;
-/// Distance beyond the road edge of the barrier where the side width is zero (m).
-pub const DEFAULT_BARRIER_OFFSET: f64 = 5.0;
+/// Height of a `wall` border whose segment gives it none (m): TORCS's loader reads 0 there
+/// (a border's height does not carry over), dirl draws and builds such a wall this high.
+pub const DEFAULT_WALL_BORDER_HEIGHT: f64 = 1.2;
 
 /// The centre line at one distance from the start.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -37,9 +38,18 @@ pub struct CenterPose {
     pub curvature: f64,
     /// Banking (rad, positive when the left edge is higher).
     pub bank: f64,
-    /// Width of the run-off beyond the left and right road edges (m).
+    /// Width of the run-off (TORCS's side) beyond each border (m).
     pub left_side: f64,
     pub right_side: f64,
+    /// Width of the border between each road edge and its side (m, 0 where there is none).
+    pub left_border: f64,
+    pub right_border: f64,
+    /// Height of the wall that a `wall` border puts at the road edge (m), `None` for any
+    /// other border or none.
+    pub left_border_wall: Option<f64>,
+    pub right_border_wall: Option<f64>,
+    /// Whether the barrier's style is `wall` or `fence` (or not given): only how it looks;
+    /// every barrier stops cars, as in TORCS.
     pub left_wall: bool,
     pub right_wall: bool,
     /// Index of the TORCS segment.
@@ -96,6 +106,15 @@ pub struct Border {
     pub height: f32,
 }
 
+impl Border {
+    /// The height of the wall this border puts at the road edge (m): `Some` for a `wall`
+    /// border (its own height, or [`DEFAULT_WALL_BORDER_HEIGHT`] where the file gives none).
+    pub fn wall_height(self) -> Option<f64> {
+        (self.style == BorderStyle::Wall)
+            .then_some(if self.height > 0.0 { self.height as f64 } else { DEFAULT_WALL_BORDER_HEIGHT })
+    }
+}
+
 /// How one side of a segment looks. Surfaces are indices into [`TrackLook::surfaces`];
 /// `None` means the file names nothing, and the renderer keeps its own look there.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -119,10 +138,11 @@ pub struct SegmentLook {
 }
 
 /// The surfaces, borders and barriers a track file names, per segment, resolved as TORCS's
-/// loader (`track4.cpp`) does: the main track's values are the defaults of the first
-/// segment, and a segment that omits a value keeps the previous segment's, except the
-/// border height, which is 0 where a segment does not give it. Only the renderer reads
-/// this: physics keeps its own sides and walls ([`CenterPose`]), which ignore borders.
+/// loaders (`track4.cpp`, `track3.cpp`) do: the main track's values are the defaults of the
+/// first segment, and a segment that omits a value keeps the previous segment's, except the
+/// border height, which is 0 where a segment does not give it. The renderer reads all of
+/// it; physics reads the borders (their widths, and the walls of `wall` borders), which
+/// [`Track::pose_at`] puts into each [`CenterPose`].
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TrackLook {
     /// The distinct surface names, in order of first use.
@@ -245,9 +265,7 @@ impl Track {
         let spec = xml::parse_track_xml(text, source)?;
         let geometry = geometry::build(&spec, source)?;
         let look = TrackLook::from_spec(&spec);
-        let mut track = Self::from_geometry(spec.name, source.to_string(), geometry, DEFAULT_CURVE_RADIUS_THRESHOLD);
-        track.look = look;
-        Ok(track)
+        Ok(Self::from_geometry(spec.name, source.to_string(), geometry, look, DEFAULT_CURVE_RADIUS_THRESHOLD))
     }
 
     /// Loads a built-in track by name, an installed TORCS track by name, or a file by path.
@@ -297,7 +315,7 @@ impl Track {
         Self::from_xml(text, source)
     }
 
-    fn from_geometry(name: String, source: String, geometry: Geometry, curve_threshold: f64) -> Self {
+    fn from_geometry(name: String, source: String, geometry: Geometry, look: TrackLook, curve_threshold: f64) -> Self {
         let n = ((geometry.length / STATION_SPACING).ceil() as usize).max(8);
         let station_ds = geometry.length / n as f64;
         let mut track = Track {
@@ -309,7 +327,7 @@ impl Track {
             edges: Vec::new(),
             segment_is_curve: Vec::new(),
             next_curve_start: Vec::new(),
-            look: TrackLook::default(),
+            look,
         };
         track.stations = (0..n).map(|i| track.pose_at(i as f64 * station_ds)).collect();
         track.set_curve_threshold(curve_threshold);
@@ -368,6 +386,8 @@ impl Track {
         let useg = s - seg.s0;
         let (zl, zr) = seg.edge_heights(useg);
         let (ls, rs) = seg.side_widths(useg);
+        let borders = self.look.segments.get(p.segment).copied().unwrap_or_default();
+        let (lb, rb) = (borders.left.border, borders.right.border);
         CenterPose {
             s,
             x,
@@ -378,6 +398,10 @@ impl Track {
             bank: ((zl - zr) / g.width).atan(),
             left_side: ls,
             right_side: rs,
+            left_border: lb.map_or(0.0, |b| b.width as f64),
+            right_border: rb.map_or(0.0, |b| b.width as f64),
+            left_border_wall: lb.and_then(Border::wall_height),
+            right_border_wall: rb.and_then(Border::wall_height),
             left_wall: seg.left_wall,
             right_wall: seg.right_wall,
             segment: p.segment,
@@ -661,6 +685,32 @@ mod tests {
         assert_eq!(name(&t, s[0].right.surface), Some("dirt-b"));
         assert_eq!([name(&t, s[0].left.surface), name(&t, s[2].left.surface)], [Some("asphalt-pits"), Some("sand")]);
         assert!(!t.look.has_borders, "a border width that is not a number is ignored, not an error");
+    }
+
+    #[test]
+    fn version_3_side_widths_carry_over_as_in_torcs() {
+        // TORCS's version 3 reader: the main track's `lside width` is where the first segment's
+        // side starts; a segment's `lside start width` defaults to where the previous one
+        // ended, its `lside end width` to its start; a segment's `lside width` is not read.
+        let t = track(
+            r#"<attnum name="lside width" val="4"/><attnum name="rside width" val="3"/>"#,
+            [
+                "",
+                r#"<attnum name="lside end width" val="10"/><attnum name="rside width" val="9"/>"#,
+                r#"<attnum name="lside start width" val="2"/>"#,
+            ],
+        );
+        let widths = |s: f64| {
+            let p = t.pose_at(s);
+            (p.left_side, p.right_side)
+        };
+        assert_eq!(widths(50.0), (4.0, 3.0));
+        let (l, r) = widths(150.0);
+        assert!((l - 7.0).abs() < 1e-9 && r == 3.0, "({l}, {r})");
+        assert_eq!(widths(250.0), (2.0, 3.0));
+        // The section form wins where a file has both.
+        let t = track(r#"<attnum name="lside width" val="4"/><section name="Left Side"><attnum name="width" val="1"/></section>"#, ["", "", ""]);
+        assert_eq!(t.pose_at(50.0).left_side, 1.0);
     }
 
     #[test]

@@ -1,5 +1,6 @@
-//! Reading TORCS track XML (`params` files, version 4) into a [`TrackSpec`]: the main track's
-//! width and sides and its list of segments, every number converted to SI by its `unit`.
+//! Reading TORCS track XML (`params` files, version 4, and the attributes of version 3 files)
+//! into a [`TrackSpec`]: the main track's width and sides and its list of segments, every
+//! number converted to SI by its `unit`.
 //!
 //! TORCS files start with a DOCTYPE that declares external entities (`&default-surfaces;`,
 //! `&default-objects;`) pointing at other files. We never read them: the parser (roxmltree)
@@ -45,7 +46,8 @@ pub enum Profil {
     Linear,
 }
 
-/// Width overrides of a side (`Left Side` / `Right Side`) in one segment or the main track.
+/// Width overrides of a side (`Left Side` / `Right Side`, or the version 3 attributes
+/// `lside width`, `lside start width`, ...) in one segment or the main track.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SideSpec {
     pub width: Option<f64>,
@@ -88,8 +90,9 @@ pub struct SegmentSpec {
 /// What one side of a segment (or of the main track) says about how it looks, as written in
 /// the file; `None` = not given. Read from the `Left Side` / `Left Border` / `Left Barrier`
 /// sections (version 4 files) or from the `lside surface`, `lborder width`, ... attributes
-/// (version 3 files). Values that are not numbers or out of range count as not given: they
-/// change only the look, so they never make a file fail to load.
+/// (version 3 files). Values that are not numbers or out of range count as not given, so they
+/// never make a file fail to load (physics reads the border widths and `wall` borders too,
+/// see [`super::TrackLook`]).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SideLookSpec {
     /// The side's (run-off's) `surface`.
@@ -116,6 +119,7 @@ pub struct LookSpec {
     pub left: SideLookSpec,
     pub right: SideLookSpec,
 }
+
 
 /// What a track file says about its main track.
 #[derive(Clone, Debug, PartialEq)]
@@ -189,12 +193,25 @@ impl Ctx<'_> {
             .and_then(|a| a.attribute("val"))
     }
 
-    fn side(&self, node: roxmltree::Node, name: &str) -> Result<SideSpec> {
-        let Some(s) = section(node, name) else { return Ok(SideSpec::default()) };
-        let spec = SideSpec {
-            width: self.num(s, "width")?,
-            start_width: self.num(s, "start width")?,
-            end_width: self.num(s, "end width")?,
+    /// The widths of one side (`Left` / `Right`; `l` / `r` in version 3 names) of `node`, a
+    /// segment or (`main`) the main track: from its `Left Side` section (version 4 files), or
+    /// else from the version 3 attributes of the node itself, as TORCS's two readers take
+    /// them: the main track's `lside width`, a segment's `lside start width` and `lside end
+    /// width` (TORCS's version 3 reader reads no `lside width` on a segment).
+    fn side(&self, node: roxmltree::Node, side: &str, prefix: &str, main: bool) -> Result<SideSpec> {
+        let name = format!("{side} Side");
+        let spec = match section(node, &name) {
+            Some(s) => SideSpec {
+                width: self.num(s, "width")?,
+                start_width: self.num(s, "start width")?,
+                end_width: self.num(s, "end width")?,
+            },
+            None if main => SideSpec { width: self.num(node, &format!("{prefix}side width"))?, ..SideSpec::default() },
+            None => SideSpec {
+                width: None,
+                start_width: self.num(node, &format!("{prefix}side start width"))?,
+                end_width: self.num(node, &format!("{prefix}side end width"))?,
+            },
         };
         for w in [spec.width, spec.start_width, spec.end_width].into_iter().flatten() {
             if !(0.0..=1000.0).contains(&w) {
@@ -424,8 +441,8 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
     if !(0.0..=1e5).contains(&profil_steps_length) {
         return Err(ctx.err(format!("profil steps length {profil_steps_length:?} is out of range")));
     }
-    let left_side = ctx.side(main, "Left Side")?;
-    let right_side = ctx.side(main, "Right Side")?;
+    let left_side = ctx.side(main, "Left", "l", true)?;
+    let right_side = ctx.side(main, "Right", "r", true)?;
     let left_barrier = ctx.barrier(main, "Left Barrier");
     let right_barrier = ctx.barrier(main, "Right Barrier");
     let look = ctx.look(main);
@@ -502,8 +519,8 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
             tangent_end_left: ctx.num(seg, "profil end tangent left")?,
             tangent_start_right: ctx.num(seg, "profil start tangent right")?,
             tangent_end_right: ctx.num(seg, "profil end tangent right")?,
-            left_side: ctx.side(seg, "Left Side")?,
-            right_side: ctx.side(seg, "Right Side")?,
+            left_side: ctx.side(seg, "Left", "l", false)?,
+            right_side: ctx.side(seg, "Right", "r", false)?,
             left_barrier: ctx.barrier(seg, "Left Barrier"),
             right_barrier: ctx.barrier(seg, "Right Barrier"),
             look: ctx.look(seg),
