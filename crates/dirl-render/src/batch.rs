@@ -24,8 +24,9 @@ pub const MAX_PITCH_JITTER_DEG: f32 = 1.5;
 /// One car's look under visual randomisation, held for an episode: multipliers of the
 /// scene's colours (one a [`SurfaceClass`], with the overall brightness in them), of the sky
 /// and of the background ground, a turn of the light, and the camera's jitter. Everything
-/// is relative to the renderer's [`crate::scene::Appearance`], so it works on the fixed look
-/// and on an `appearance_seed` look alike.
+/// is relative to the renderer's [`crate::scene::Appearance`] under the view's track's
+/// `Graphic` section, so it works on the fixed look, on an `appearance_seed` look and on any
+/// track file's light and sky alike.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ViewLook {
     /// RGB multipliers of the baked colours, indexed by `SurfaceClass as usize` (each in

@@ -177,6 +177,8 @@ fn describe(info: &wgpu::AdapterInfo) -> String {
 struct TrackScene {
     chunks: Vec<Chunk>,
     origin: [f64; 3],
+    /// The renderer's look under this track's `Graphic` section (its sky and light).
+    look: Appearance,
 }
 
 /// Draws many first-person views of one track, or of several, in one GPU submission.
@@ -209,7 +211,6 @@ pub struct BatchRenderer {
     index_buffer: wgpu::Buffer,
     /// One per track the renderer was made for; a view draws the chunks of its own track.
     scenes: Vec<TrackScene>,
-    look: Appearance,
     tan_x: f32,
     tan_y: f32,
     scene_triangles: usize,
@@ -259,7 +260,9 @@ impl BatchRenderer {
         let mut mesh = SceneMesh { origin: [0.0; 3], vertices: Vec::new(), indices: Vec::new(), chunks: Vec::new() };
         let mut scenes = Vec::with_capacity(tracks.len());
         for track in tracks {
-            let m: SceneMesh = scene::build(track, &look);
+            // Each track in its file's light and sky (its `Graphic` section).
+            let track_look = look.under(&track.look.graphic);
+            let m: SceneMesh = scene::build(track, &track_look);
             if m.indices.is_empty() {
                 return Err(RenderError::EmptyTrack);
             }
@@ -271,7 +274,7 @@ impl BatchRenderer {
                 .into_iter()
                 .map(|c| Chunk { first: c.first + ibase, detail_first: c.detail_first + ibase, ..c })
                 .collect();
-            scenes.push(TrackScene { chunks, origin: m.origin });
+            scenes.push(TrackScene { chunks, origin: m.origin, look: track_look });
         }
 
         // Auto: Vulkan's best adapter (a GPU before lavapipe); GL only where Vulkan has none.
@@ -506,7 +509,6 @@ impl BatchRenderer {
             index_buffer,
             scene_triangles: mesh.triangles(),
             scenes,
-            look,
             tan_x,
             tan_y,
             clear,
@@ -638,23 +640,24 @@ impl BatchRenderer {
         for (i, cam) in cameras.iter().enumerate() {
             let scene = &self.scenes[track_of.map_or(0, |t| t[i])];
             let f = view::frame(cam, scene.origin).map_err(|reason| RenderError::BadCamera { index: i, reason })?;
-            let base_light = v4(self.look.light, self.look.ambient);
+            let look = &scene.look;
+            let base_light = v4(look.light, look.ambient);
             let mut u = ViewUniform {
                 view_proj: view::view_proj(&f, self.tan_x, self.tan_y).to_cols_array_2d(),
                 eye: v4(f.eye.to_array(), 1.0),
                 fwd: v4(f.fwd.to_array(), 0.0),
                 right: v4((-f.left * self.tan_x).to_array(), 0.0),
                 up: v4((f.up * self.tan_y).to_array(), 0.0),
-                sky_top: v4(self.look.sky_top, 1.0),
-                sky_horizon: v4(self.look.sky_horizon, 1.0),
-                ground: v4(self.look.ground, 1.0),
+                sky_top: v4(look.sky_top, 1.0),
+                sky_horizon: v4(look.sky_horizon, 1.0),
+                ground: v4(look.ground, 1.0),
                 fog: [FOG_START, FOG_END, FOG_MAX, GROUND_EYE_HEIGHT],
                 tint: [[0; 4]; 2],
                 light: base_light,
                 base_light,
             };
             if let Some(l) = looks {
-                randomise(&mut u, &self.look, &l[i]);
+                randomise(&mut u, look, &l[i]);
             }
             let at = i * self.uniform_stride;
             self.uniform_bytes[at..at + std::mem::size_of::<ViewUniform>()].copy_from_slice(bytemuck::bytes_of(&u));

@@ -11,7 +11,7 @@
 use bytemuck::{Pod, Zeroable};
 use dirl_sim::Track;
 use dirl_sim::physics::barrier_offsets;
-use dirl_sim::track::{BarrierStyle, BorderStyle, CenterPose, SegmentLook, SideLook, DEFAULT_WALL_BORDER_HEIGHT};
+use dirl_sim::track::{BarrierStyle, BorderStyle, CenterPose, Graphic, SegmentLook, SideLook, DEFAULT_WALL_BORDER_HEIGHT};
 
 /// Target length of a chunk along the track (m).
 pub const CHUNK_LENGTH: f64 = 20.0;
@@ -98,7 +98,13 @@ pub struct Appearance {
     pub boards: [Rgb; 4],
     /// Unit vector towards the light (world frame).
     pub light: [f32; 3],
+    /// A face lit at angle `a` to the light gets `ambient + (1 - ambient) max(0, cos a)` of
+    /// its colour (where `light_rgb` is `None`); with `light_rgb`, the share of the ambient
+    /// term (what visual randomisation relights).
     pub ambient: f32,
+    /// The ambient and diffuse light per channel, from a track file's `Graphic` section
+    /// ([`Appearance::under`]): a face gets `ambient + diffuse max(0, cos a)` of its colour.
+    pub light_rgb: Option<(Rgb, Rgb)>,
     /// Colours of the further surfaces a track file may name (see [`MATERIAL_WORDS`]).
     pub concrete: Rgb,
     pub dirt: Rgb,
@@ -293,6 +299,7 @@ impl Appearance {
             boards: [rgb(32, 64, 184), rgb(232, 200, 30), rgb(204, 44, 44), rgb(240, 240, 240)],
             light: normalize3([0.35, 0.25, 0.9]),
             ambient: 0.55,
+            light_rgb: None,
             concrete: rgb(168, 166, 158),
             dirt: rgb(136, 102, 68),
             gravel: rgb(156, 146, 128),
@@ -342,6 +349,7 @@ impl Appearance {
             ],
             light,
             ambient: rng.range(0.45, 0.65),
+            light_rgb: None,
             // Drawn after every colour above, so that those stay as they were before these
             // existed (the same seed gives the built-in tracks the same look).
             concrete: jitter(base.concrete, &mut rng, 0.15),
@@ -352,6 +360,77 @@ impl Appearance {
             straw: jitter(base.straw, &mut rng, 0.15),
             wood: jitter(base.wood, &mut rng, 0.2),
         }
+    }
+}
+
+/// The background colour of the TORCS files that this module's fixed look stands for: the most
+/// common one in torcs-data (g-track-1, aalborg, michigan, ...). A file's `background color`
+/// scales the sky by its ratio to this.
+pub const REFERENCE_BACKGROUND: Rgb = [0.5, 0.5, 0.55];
+/// The light of those files (`ambient color` 0.2, `diffuse color` 1): under it a face gets
+/// the fixed look's shading.
+pub const REFERENCE_AMBIENT: f32 = 0.2;
+pub const REFERENCE_DIFFUSE: f32 = 1.0;
+/// OpenGL's global ambient light (`GL_LIGHT_MODEL_AMBIENT`'s default, 0.2), which TORCS's
+/// fixed-function lighting adds to its light's ambient colour.
+pub const GL_GLOBAL_AMBIENT: f32 = 0.2;
+
+impl Appearance {
+    /// This look under a track file's `Graphic` section, scaled so that the
+    /// [`REFERENCE_BACKGROUND`], [`REFERENCE_AMBIENT`] and [`REFERENCE_DIFFUSE`] give it
+    /// unchanged; what the file does not give stays as it is (the built-in tracks have no
+    /// such section and keep their look):
+    /// - the sky (top and horizon, and with the horizon the fog) times `background color` /
+    ///   [`REFERENCE_BACKGROUND`], per channel;
+    /// - the light's direction: towards `light position`;
+    /// - the light per channel, as TORCS's fixed-function lighting adds it up:
+    ///   `(GL_GLOBAL_AMBIENT + ambient color) * s_a + diffuse color * s_d * max(0, cos a)`,
+    ///   `s_a`, `s_d` such that the reference light gives this look's `ambient` and `1 - ambient`;
+    /// - the background ground (below the horizon) times the change of the light on a level face.
+    pub fn under(&self, g: &Graphic) -> Appearance {
+        let mut a = self.clone();
+        if let Some(bg) = g.background {
+            let scale = |c: Rgb| [0, 1, 2].map(|i| (c[i] * bg[i] / REFERENCE_BACKGROUND[i]).clamp(0.0, 1.0));
+            a.sky_top = scale(a.sky_top);
+            a.sky_horizon = scale(a.sky_horizon);
+        }
+        if let Some([x, y, z]) = g.light_position {
+            let n = (x * x + y * y + z * z).sqrt();
+            if n > 0.0 {
+                a.light = [(x / n) as f32, (y / n) as f32, (z / n) as f32];
+            }
+        }
+        if g.ambient.is_some() || g.diffuse.is_some() {
+            let ambient = g.ambient.unwrap_or(Graphic::TORCS_AMBIENT);
+            let diffuse = g.diffuse.unwrap_or(Graphic::TORCS_DIFFUSE);
+            let s_a = self.ambient / (GL_GLOBAL_AMBIENT + REFERENCE_AMBIENT);
+            let s_d = (1.0 - self.ambient) / REFERENCE_DIFFUSE;
+            let amb = ambient.map(|v| s_a * (GL_GLOBAL_AMBIENT + v));
+            let dif = diffuse.map(|v| s_d * v);
+            let (ma, md) = ((amb[0] + amb[1] + amb[2]) / 3.0, (dif[0] + dif[1] + dif[2]) / 3.0);
+            a.ambient = if ma + md > 0.0 { ma / (ma + md) } else { 1.0 };
+            a.light_rgb = Some((amb, dif));
+        }
+        let (before, after) = (self.level_light(), a.level_light());
+        if after != before {
+            a.ground = [0, 1, 2].map(|i| (a.ground[i] * after[i] / before[i].max(1e-3)).clamp(0.0, 1.0));
+        }
+        a
+    }
+
+    /// How much of its colour a face lit at `cos` (the cosine of its angle to the light) gets,
+    /// per channel.
+    pub fn light_at(&self, cos: f32) -> Rgb {
+        let c = cos.max(0.0);
+        match self.light_rgb {
+            None => [self.ambient + (1.0 - self.ambient) * c; 3],
+            Some((amb, dif)) => [0, 1, 2].map(|i| amb[i] + dif[i] * c),
+        }
+    }
+
+    /// The light on a level face.
+    fn level_light(&self) -> Rgb {
+        self.light_at(self.light[2])
     }
 }
 
@@ -429,9 +508,17 @@ impl Builder<'_> {
         let n = normal;
         let len = dot(n, n).sqrt();
         let ndl = if len > 0.0 { (dot(n, [l[0] as f64, l[1] as f64, l[2] as f64]) / len) as f32 } else { 0.0 };
-        let k = self.look.ambient + (1.0 - self.look.ambient) * ndl.max(0.0);
-        let c = |v: f32| ((v * k).clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
-        [c(color[0]), c(color[1]), c(color[2]), 255]
+        let c = |v: f32, k: f32| ((v * k).clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+        match self.look.light_rgb {
+            None => {
+                let k = self.look.ambient + (1.0 - self.look.ambient) * ndl.max(0.0);
+                [c(color[0], k), c(color[1], k), c(color[2], k), 255]
+            }
+            Some(_) => {
+                let k = self.look.light_at(ndl);
+                [c(color[0], k[0]), c(color[1], k[1]), c(color[2], k[2]), 255]
+            }
+        }
     }
 
     /// Adds a vertex with the face normal `n` (any length), returns its index (within its part).

@@ -49,3 +49,32 @@ fn every_installed_torcs_track_loads_and_closes() {
     }
     assert!(failures.is_empty(), "{} of {} tracks fail:\n{}", failures.len(), files.len(), failures.join("\n"));
 }
+
+#[test]
+fn every_installed_torcs_track_has_a_graphic_section_and_none_is_a_night_track() {
+    // What docs/rendering.md says of torcs-data's `Graphic` sections: every file has one,
+    // and none is a night (a dark background or a dim light). The lights range from
+    // e-track-4's (ambient 0.4, diffuse 0.6) to ambient 0.08 with diffuse 1 (alpine-2).
+    let files = track_files(Path::new(TORCS_TRACKS));
+    if files.is_empty() {
+        if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
+            panic!("no TORCS tracks under {TORCS_TRACKS}: install torcs-data (CI must not skip)");
+        }
+        eprintln!("SKIP: torcs-data is not installed (no tracks under {TORCS_TRACKS})");
+        return;
+    }
+    let mean = |c: [f32; 3]| (c[0] + c[1] + c[2]) / 3.0;
+    for file in &files {
+        let g = Track::load_file(file).unwrap().look.graphic;
+        let name = file.display();
+        assert!(g.ambient.is_some(), "{name}: no ambient colour");
+        let diffuse = g.diffuse.unwrap_or(dirl_sim::track::Graphic::TORCS_DIFFUSE);
+        assert!(mean(diffuse) >= 0.55, "{name}: diffuse {diffuse:?}");
+        if let Some(bg) = g.background {
+            assert!(mean(bg) >= 0.29, "{name}: background {bg:?}");
+        }
+        if let Some(p) = g.light_position {
+            assert!(p[2] > 0.0, "{name}: the light is below the horizon ({p:?})");
+        }
+    }
+}

@@ -137,6 +137,46 @@ pub struct SegmentLook {
     pub right: SideLook,
 }
 
+/// The lighting and background of a track file's `Graphic` section. A colour (or the light's
+/// position) is `None` where the file gives none of its components; a component it leaves out
+/// takes TORCS's default (`Graphic::TORCS_*`, as TORCS's `grscene.cpp` and `track.cpp` read
+/// them).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Graphic {
+    /// `background color R/G/B`: TORCS's clear colour, around its background image, and (times
+    /// 0.8) its fog colour.
+    pub background: Option<[f32; 3]>,
+    /// `ambient color R/G/B` and `diffuse color R/G/B`: the colours of TORCS's one light.
+    pub ambient: Option<[f32; 3]>,
+    pub diffuse: Option<[f32; 3]>,
+    /// `light position x/y/z` (m, world frame): TORCS's light shines from there towards the
+    /// track (a directional light).
+    pub light_position: Option<[f64; 3]>,
+}
+
+impl Graphic {
+    pub const TORCS_BACKGROUND: [f32; 3] = [0.0, 0.0, 0.1];
+    pub const TORCS_AMBIENT: [f32; 3] = [0.2, 0.2, 0.2];
+    pub const TORCS_DIFFUSE: [f32; 3] = [0.8, 0.8, 0.8];
+    pub const TORCS_LIGHT_POSITION: [f64; 3] = [0.0, 0.0, 200.0];
+
+    fn from_spec(g: &xml::GraphicSpec) -> Self {
+        fn colour(c: &[Option<f64>; 3], default: [f32; 3]) -> Option<[f32; 3]> {
+            c.iter().any(Option::is_some).then(|| [0, 1, 2].map(|i| c[i].map_or(default[i], |v| v as f32)))
+        }
+        let p = &g.light_position;
+        Graphic {
+            background: colour(&g.background, Self::TORCS_BACKGROUND),
+            ambient: colour(&g.ambient, Self::TORCS_AMBIENT),
+            diffuse: colour(&g.diffuse, Self::TORCS_DIFFUSE),
+            light_position: p
+                .iter()
+                .any(Option::is_some)
+                .then(|| [0, 1, 2].map(|i| p[i].unwrap_or(Self::TORCS_LIGHT_POSITION[i]))),
+        }
+    }
+}
+
 /// The surfaces, borders and barriers a track file names, per segment, resolved as TORCS's
 /// loaders (`track4.cpp`, `track3.cpp`) do: the main track's values are the defaults of the
 /// first segment, and a segment that omits a value keeps the previous segment's, except the
@@ -152,11 +192,13 @@ pub struct TrackLook {
     /// Whether the file gives any border (width > 0) anywhere: then kerbs go only where
     /// borders say `curb`.
     pub has_borders: bool,
+    /// The file's `Graphic` section.
+    pub graphic: Graphic,
 }
 
 impl TrackLook {
     fn from_spec(spec: &xml::TrackSpec) -> Self {
-        let mut look = TrackLook::default();
+        let mut look = TrackLook { graphic: Graphic::from_spec(&spec.graphic), ..TrackLook::default() };
         /// The running values of one side.
         #[derive(Clone, Default)]
         struct Running {
@@ -714,10 +756,47 @@ mod tests {
     }
 
     #[test]
+    fn the_graphic_section_is_read_with_torcs_defaults_for_what_it_leaves_out() {
+        let xml = |graphic: &str| {
+            format!(
+                r#"<params name="t"><section name="Graphic">{graphic}</section><section name="Main Track">
+                <attnum name="width" val="10"/><section name="Track Segments">
+                <section name="a"><attstr name="type" val="str"/><attnum name="lg" val="100"/></section>
+                </section></section></params>"#
+            )
+        };
+        let num = |name: &str, v: &str| format!(r#"<attnum name="{name}" val="{v}"/>"#);
+        let g = Track::from_xml(
+            &xml(&[
+                num("background color R", "0.1"),
+                num("background color G", "0.2"),
+                num("background color B", "0.3"),
+                num("ambient color R", "0.05"),
+                num("diffuse color G", "0.5"),
+                num("diffuse color B", "oops"),
+                num("light position x", "-10000"),
+                num("light position z", "7000"),
+            ]
+            .concat()),
+            "g.xml",
+        )
+        .unwrap()
+        .look
+        .graphic;
+        assert_eq!(g.background, Some([0.1, 0.2, 0.3]));
+        assert_eq!(g.ambient, Some([0.05, 0.2, 0.2]), "the components not given are TORCS's defaults");
+        assert_eq!(g.diffuse, Some([0.8, 0.5, 0.8]), "a value that is not a number counts as not given");
+        assert_eq!(g.light_position, Some([-10000.0, 0.0, 7000.0]));
+        let none = Track::from_xml(&xml(&num("background type", "4")), "g.xml").unwrap().look.graphic;
+        assert_eq!(none, Graphic::default());
+    }
+
+    #[test]
     fn built_in_tracks_name_no_surfaces() {
         for name in BUILTIN_TRACKS {
             let t = Track::load(name).unwrap();
             assert!(t.look.surfaces.is_empty() && !t.look.has_borders, "{name}");
+            assert_eq!(t.look.graphic, Graphic::default(), "{name} has no Graphic section");
             assert_eq!(t.look.segments.len(), t.geometry.segments.len());
         }
     }

@@ -120,6 +120,20 @@ pub struct LookSpec {
     pub right: SideLookSpec,
 }
 
+/// The lighting and background a file's `Graphic` section gives (TORCS's `grscene.cpp`
+/// reads the same attributes), each colour component in 0..=10 and `None` where the file does
+/// not give it. Values that are not numbers or out of range count as not given.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GraphicSpec {
+    /// `background color R`, `G`, `B`.
+    pub background: [Option<f64>; 3],
+    /// `ambient color R`, `G`, `B`: the light's ambient colour.
+    pub ambient: [Option<f64>; 3],
+    /// `diffuse color R`, `G`, `B`: the light's diffuse colour.
+    pub diffuse: [Option<f64>; 3],
+    /// `light position x`, `y`, `z` (m, world frame): where the light stands.
+    pub light_position: [Option<f64>; 3],
+}
 
 /// What a track file says about its main track.
 #[derive(Clone, Debug, PartialEq)]
@@ -135,6 +149,8 @@ pub struct TrackSpec {
     pub right_barrier: Option<String>,
     /// The main track's surfaces: the defaults of the first segment.
     pub look: LookSpec,
+    /// The `Graphic` section (all `None` without one).
+    pub graphic: GraphicSpec,
     pub segments: Vec<SegmentSpec>,
 }
 
@@ -260,6 +276,20 @@ impl Ctx<'_> {
             surface: self.str_(node, "surface").map(str::to_string),
             left: self.side_look(node, "Left", "l"),
             right: self.side_look(node, "Right", "r"),
+        }
+    }
+
+    /// The `Graphic` section of the file's root, if any.
+    fn graphic(&self, root: roxmltree::Node) -> GraphicSpec {
+        let Some(g) = section(root, "Graphic") else { return GraphicSpec::default() };
+        let colour = |what: &str| ["R", "G", "B"].map(|c| self.look_num(g, &format!("{what} color {c}"), 10.0));
+        let position = ["x", "y", "z"]
+            .map(|c| self.num(g, &format!("light position {c}")).ok().flatten().filter(|v| v.abs() <= 1e9));
+        GraphicSpec {
+            background: colour("background"),
+            ambient: colour("ambient"),
+            diffuse: colour("diffuse"),
+            light_position: position,
         }
     }
 
@@ -446,6 +476,7 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
     let left_barrier = ctx.barrier(main, "Left Barrier");
     let right_barrier = ctx.barrier(main, "Right Barrier");
     let look = ctx.look(main);
+    let graphic = ctx.graphic(root);
     let list = section(main, "Track Segments")
         .or_else(|| section(main, "segments"))
         .ok_or_else(|| ctx.err("no segment list (section \"Track Segments\" or \"segments\")"))?;
@@ -569,6 +600,7 @@ pub fn parse_track_xml(text: &str, source: &str) -> Result<TrackSpec> {
         left_barrier,
         right_barrier,
         look,
+        graphic,
         segments,
     })
 }
