@@ -592,8 +592,8 @@ def main(argv: list[str] | None = None) -> None:
     add_ray_arguments(p)
     a = p.parse_args(argv)
     ray = ray_options(a)
-    if ray is not None and a.experiment not in ("paper", "il"):
-        p.error(f"{a.experiment}: --ray runs the studies paper and il (report only reads a study's runs)")
+    if ray is not None and a.experiment == "report":
+        p.error("report: --ray runs the studies paper, il and generalize (report only reads a study's runs)")
     from dirl.learn.nets import flush_denormals
 
     flush_denormals()
@@ -613,7 +613,7 @@ def main(argv: list[str] | None = None) -> None:
     elif a.experiment == "generalize":
         from dirl.learn.generalize import run_generalize
 
-        path = run_generalize(out, a.quick, a.first_seed, a.progress)
+        path = run_generalize(out, a.quick, a.first_seed, a.progress, ray, a.threads)
     elif a.experiment == "il":
         opts = {k: v for k, v in (("dagger_rounds", a.dagger_rounds), ("expert_speed", a.expert_speed)) if v is not None}
         path = run_il_study(tracks, a.seeds, a.quick, out, tuple(m.strip() for m in a.methods.split(",")), ray, a.threads,

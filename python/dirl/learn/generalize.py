@@ -22,7 +22,8 @@ distance before failure, a lap from the start line and from 4 lap points) on eve
 three sets. `generalize.md` says, track by track, whether each policy laps it from the start
 line, the share of each set it laps, and shows on a map of each test track how far each policy
 got from the start line. A study folder given again with `--out` reuses its finished runs and
-resumes an interrupted one (`dirl.train --resume`).
+resumes an interrupted one (`dirl.train --resume`). With `--ray` the two runs are Ray tasks
+(`dirl.learn.distributed`).
 """
 from __future__ import annotations
 
@@ -32,7 +33,6 @@ from pathlib import Path
 import numpy as np
 
 import dirl
-from dirl.learn import pipeline as P
 from dirl.learn.config import QUICK, TrainConfig, from_dict
 from dirl.learn.experiments import _merge
 from dirl.learn.report import plt, save_json, table
@@ -89,17 +89,22 @@ def run_configs(sets: dict[str, list[str]], quick: bool, seed: int, out: Path, p
     return {"multi-track": multi, "single-track": single}
 
 
-def run_or_reuse(name: str, cfg: TrainConfig, out: Path) -> dict:
-    """A run of the study, in `<out>/runs/<name>`: reused when it has finished (its summary.json),
-    else trained, or resumed from its checkpoints when it was interrupted."""
-    import json
+def study_jobs(cfgs: dict[str, TrainConfig], out: Path) -> list:
+    """The runs still to do, as `distributed.Job`s in `<out>/runs/<name>`: a run with a
+    summary.json has finished and is reused; an interrupted one continues from its checkpoints
+    (`dirl.train --resume`); the two runs are independent, so on Ray they run side by side."""
+    from dirl.learn.config import to_dict
+    from dirl.learn.distributed import Job
 
-    run_dir = out / "runs" / name
-    if (run_dir / "summary.json").is_file():
-        print(f"[generalize] reusing {run_dir}", flush=True)
-    else:
-        P.run(cfg, resume=str(run_dir))
-    return json.loads((run_dir / "summary.json").read_text()) | {"run_dir": str(run_dir)}
+    jobs = []
+    for name, cfg in cfgs.items():
+        run_dir = out / "runs" / name
+        if (run_dir / "summary.json").is_file():
+            print(f"[generalize] reusing {run_dir}", flush=True)
+        else:
+            run_dir.mkdir(parents=True, exist_ok=True)
+            jobs.append(Job(name, to_dict(cfg), str(run_dir)))
+    return jobs
 
 
 def lap_rows(sets: dict[str, list[str]], summaries: dict[str, dict]) -> list[dict]:
@@ -208,13 +213,29 @@ def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dic
     return path
 
 
-def run_generalize(out: Path, quick: bool = False, seed: int = 0, progress: bool = True) -> Path:
+def run_generalize(out: Path, quick: bool = False, seed: int = 0, progress: bool = True, ray=None,
+                   threads: int | None = None) -> Path:
+    """The experiment into `out`; `ray` (`distributed.RayOptions`): its runs as Ray tasks."""
+    import json
+
+    from dirl.learn.distributed import append_runs_section, execute
+
     sets = track_sets(quick)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     cfgs = run_configs(sets, quick, seed, out, progress)
-    summaries = {name: run_or_reuse(name, cfg, out) for name, cfg in cfgs.items()}
-    return write_report(out, sets, summaries, time.perf_counter() - t0, quick)
+    outcomes = execute(study_jobs(cfgs, out), ray, threads=threads, status_dir=out)
+    summaries = {}
+    for name in cfgs:
+        path = out / "runs" / name / "summary.json"
+        if path.is_file():
+            summaries[name] = json.loads(path.read_text())
+    if missing := [n for n in cfgs if n not in summaries]:
+        raise SystemExit(f"generalize: the runs {', '.join(missing)} did not finish (see {out / 'progress.md'}); "
+                         f"giving --out {out} again continues them")
+    report = write_report(out, sets, summaries, time.perf_counter() - t0, quick)
+    append_runs_section(report, outcomes)
+    return report
 
 
 __all__ = ["run_generalize", "TRAIN_TRACKS", "VALID_TRACKS", "SINGLE_TRACK", "test_tracks"]
