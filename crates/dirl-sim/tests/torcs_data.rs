@@ -25,16 +25,23 @@ fn track_files(root: &Path) -> Vec<PathBuf> {
     files
 }
 
-#[test]
-fn every_installed_torcs_track_loads_and_closes() {
+/// The installed torcs-data track files; None (the test skips) when there are none, except
+/// under CI=true, where that fails.
+fn installed_track_files() -> Option<Vec<PathBuf>> {
     let files = track_files(Path::new(TORCS_TRACKS));
     if files.is_empty() {
         if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
             panic!("no TORCS tracks under {TORCS_TRACKS}: install torcs-data (CI must not skip)");
         }
         eprintln!("SKIP: torcs-data is not installed (no tracks under {TORCS_TRACKS})");
-        return;
+        return None;
     }
+    Some(files)
+}
+
+#[test]
+fn every_installed_torcs_track_loads_and_closes() {
+    let Some(files) = installed_track_files() else { return };
     assert_eq!(files.len(), TORCS_TRACK_COUNT, "{files:?}");
     let mut failures = Vec::new();
     for file in &files {
@@ -55,14 +62,7 @@ fn every_installed_torcs_track_has_a_graphic_section_and_none_is_a_night_track()
     // What docs/rendering.md says of torcs-data's `Graphic` sections: every file has one,
     // and none is a night (a dark background or a dim light). The lights range from
     // e-track-4's (ambient 0.4, diffuse 0.6) to ambient 0.08 with diffuse 1 (alpine-2).
-    let files = track_files(Path::new(TORCS_TRACKS));
-    if files.is_empty() {
-        if std::env::var("CI").is_ok_and(|v| v == "true" || v == "1") {
-            panic!("no TORCS tracks under {TORCS_TRACKS}: install torcs-data (CI must not skip)");
-        }
-        eprintln!("SKIP: torcs-data is not installed (no tracks under {TORCS_TRACKS})");
-        return;
-    }
+    let Some(files) = installed_track_files() else { return };
     let mean = |c: [f32; 3]| (c[0] + c[1] + c[2]) / 3.0;
     for file in &files {
         let g = Track::load_file(file).unwrap().look.graphic;

@@ -304,6 +304,35 @@ QUICK = {"il": {"labels": 256, "dagger_rounds": 1, "epochs": 2},
 """`--quick`: the same code on tiny budgets (smoke tests; a run takes about a minute)."""
 
 
+def flatten(d: dict, prefix: str = "") -> dict:
+    """A nested mapping of options as dotted names: {"rl": {"steps": 1}} -> {"rl.steps": 1}."""
+    out = {}
+    for k, v in d.items():
+        out |= flatten(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v}
+    return out
+
+
+def nest(flat: dict) -> dict:
+    """The inverse of `flatten`: dotted names to a nested mapping."""
+    out: dict = {}
+    for k, v in flat.items():
+        *path, last = k.split(".")
+        d = out
+        for part in path:
+            d = d.setdefault(part, {})
+        d[last] = v
+    return out
+
+
+def merge(*ds: dict) -> dict:
+    """Nested mappings of options merged left to right (a later one's values win, key by key)."""
+    out: dict = {}
+    for d in ds:
+        for k, v in d.items():
+            out[k] = merge(out.get(k, {}), v) if isinstance(v, dict) else v
+    return out
+
+
 def track_args(tracks) -> dict:
     """The `dirl.VecEnv` arguments of a batch on `tracks` (one track, or several)."""
     tracks = [tracks] if isinstance(tracks, (str, Path, dirl.Track)) else list(tracks)
@@ -453,5 +482,5 @@ def saved_config(run: Path) -> TrainConfig:
     return load_file(path)
 
 
-__all__ = ["track_args", "TrainConfig", "RunConfig", "ILConfig", "RLConfig", "EvalConfig", "QUICK", "load_file", "save_file",
+__all__ = ["flatten", "nest", "merge", "track_args", "TrainConfig", "RunConfig", "ILConfig", "RLConfig", "EvalConfig", "QUICK", "load_file", "save_file",
            "from_dict", "to_dict", "with_quick", "option_names", "cli", "saved_config"]

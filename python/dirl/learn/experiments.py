@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 import dirl
-from dirl.learn.config import QUICK, TrainConfig, from_dict, load_file
+from dirl.learn.config import QUICK, TrainConfig, flatten, from_dict, load_file, merge, nest
 from dirl.learn.distributed import (
     Job,
     RayOptions,
@@ -91,32 +91,6 @@ PAPER_STEPS = 20_000
 """RL env steps of a run in `paper` unless `--steps`. `dirl.train` alone defaults to 40,000."""
 
 
-def _flat(d: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in d.items():
-        out |= _flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k: v}
-    return out
-
-
-def _nest(flat: dict) -> dict:
-    out: dict = {}
-    for k, v in flat.items():
-        *path, last = k.split(".")
-        d = out
-        for part in path:
-            d = d.setdefault(part, {})
-        d[last] = v
-    return out
-
-
-def _merge(*ds: dict) -> dict:
-    out: dict = {}
-    for d in ds:
-        for k, v in d.items():
-            out[k] = _merge(out.get(k, {}), v) if isinstance(v, dict) else v
-    return out
-
-
 def read_experiment_config(path: str) -> dict:
     """`--config`: the settings of every run, as a nested mapping, checked now (unknown names,
     bad values, options the experiment sets) rather than after the first IL stage."""
@@ -126,10 +100,10 @@ def read_experiment_config(path: str) -> dict:
         load_file(path)
     except ValueError as e:
         raise SystemExit(f"--config {e}") from None
-    flat = _flat(read_file(path))
+    flat = flatten(read_file(path))
     if owned := sorted(k for k in flat if k in EXPERIMENT_OWNED):
         raise SystemExit(f"--config {path}: {', '.join(owned)} are set by the experiment for each run")
-    return _nest(flat)
+    return nest(flat)
 
 
 def load_eval(run_dir: Path, track: str) -> dict:
@@ -166,15 +140,15 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
     shared = read_experiment_config(config) if config else {}
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    noise = from_dict(TrainConfig, _merge(shared, {"run": {"algo": "dirl"}})).noise
+    noise = from_dict(TrainConfig, merge(shared, {"run": {"algo": "dirl"}})).noise
     jobs = paper_jobs(tracks, seeds, quick, out, steps, progress, il_from, algos, shared, first_seed, noise)
     outcomes = execute(jobs, ray, threads=threads, status_dir=out)
     wall = time.perf_counter() - t0
     notes = [f"Every RL run: {steps or 'the --quick'} env steps, exploration noise {noise:g}, and the settings of "
-             + (f"`{config}` ({', '.join(f'{k} = {v}' for k, v in _flat(shared).items())})" if config else "dirl.train's defaults")
+             + (f"`{config}` ({', '.join(f'{k} = {v}' for k, v in flatten(shared).items())})" if config else "dirl.train's defaults")
              + f"; {', '.join(DIRL_ONLY)} act on DIRL only. `dirl-no-anchor` is DIRL with rl.il_anchor = 0."
              + (" DDPG from pixels has no frozen encoder, so its critic sees the image, not the true state "
-                "(rl.critic_sensors is off for it)." if _flat(shared).get("rl.critic_sensors") else "")]
+                "(rl.critic_sensors is off for it)." if flatten(shared).get("rl.critic_sensors") else "")]
     path = write_experiment_report(out, tracks, load_study(out), wall, notes)
     append_runs_section(path, outcomes)
     return path
@@ -188,15 +162,15 @@ def paper_jobs(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int
     jobs = []
     for seed in range(first_seed, first_seed + seeds):
         for ti, track in enumerate(tracks):
-            base = _merge(QUICK if quick else {}, shared, {"run": {"track": track, "seed": seed, "out": str(out / "runs"),
+            base = merge(QUICK if quick else {}, shared, {"run": {"track": track, "seed": seed, "out": str(out / "runs"),
                                                                     "progress": progress, "reward": "eq7"},
                                                             "rl": {"noise": noise}})
             if steps:
-                base = _merge(base, {"rl": {"steps": steps}})
+                base = merge(base, {"rl": {"steps": steps}})
             reuse = Path(il_from) / f"{track_label(track)}__dagger__{seed}" / "il.pt" if il_from else None
-            il_cfg = _merge(base, {"run": {"algo": "dagger"}})
+            il_cfg = merge(base, {"run": {"algo": "dagger"}})
             if reuse is not None and reuse.is_file():
-                il_cfg = _merge(il_cfg, {"run": {"il_checkpoint": str(reuse)}})
+                il_cfg = merge(il_cfg, {"run": {"il_checkpoint": str(reuse)}})
             il_name = f"{track_label(track)} seed {seed} il"
             il_dir = reserve_run_dir(il_cfg)
             jobs.append(Job(il_name, il_cfg, il_dir))
@@ -205,7 +179,7 @@ def paper_jobs(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int
             if ti == 0 and "dirl" in algos:
                 runs.append(("dirl", "eq6"))
             for name, reward in runs:
-                cfg = _merge(base, ALGO_SETTINGS[name],
+                cfg = merge(base, ALGO_SETTINGS[name],
                              {"run": {"reward": reward, "il_checkpoint": il_ck if name != "ddpg" else ""},
                               "eval": {"il": False, "reference": False}},
                              {"rl": {"critic_sensors": False}} if name == "ddpg" else {})
@@ -508,7 +482,7 @@ def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path,
             for method, beta0, decay in (("dagger", 0.5, 0.5), ("bc", 1.0, 1.0)):
                 if method not in methods:
                     continue
-                cfg = _merge(QUICK if quick else {}, {"run": {"track": track, "seed": seed},
+                cfg = merge(QUICK if quick else {}, {"run": {"track": track, "seed": seed},
                                                       "il": {"beta0": beta0, "beta_decay": decay, **il_options}})
                 from_dict(TrainConfig, cfg)  # checked before anything runs
                 jobs.append(Job(f"{track_label(track)} {method} seed {seed}", cfg,

@@ -33,8 +33,7 @@ from pathlib import Path
 import numpy as np
 
 import dirl
-from dirl.learn.config import QUICK, TrainConfig, from_dict
-from dirl.learn.experiments import _merge
+from dirl.learn.config import QUICK, TrainConfig, from_dict, merge
 from dirl.learn.report import plt, save_json, table
 
 TRAIN_TRACKS = ("dirl-speedway", "dirl-technical", "dirl-spirals", "g-track-1", "g-track-2", "g-track-3", "street-1",
@@ -79,11 +78,11 @@ def run_configs(sets: dict[str, list[str]], quick: bool, seed: int, out: Path, p
               "eval": {"selection_tracks": sets["validation"]}}
     budgets = QUICK if quick else {}
     il_cars = len(train) if quick else SETTINGS["il"]["num_envs"]
-    multi = from_dict(TrainConfig, _merge(SETTINGS, budgets, common, {
+    multi = from_dict(TrainConfig, merge(SETTINGS, budgets, common, {
         "run": {"algo": "dirl", "track": train[0], "tracks": train[1:]}, "il": {"num_envs": il_cars},
         "rl": {"num_envs": max(len(train), (QUICK["rl"]["num_envs"] if quick else 32))},
         "eval": {"tracks": evaluated}}))
-    single = from_dict(TrainConfig, _merge(SETTINGS, budgets, common, {
+    single = from_dict(TrainConfig, merge(SETTINGS, budgets, common, {
         "run": {"algo": "dagger", "track": SINGLE_TRACK}, "il": {"num_envs": il_cars},
         "eval": {"tracks": [t for t in (*train, *evaluated) if t != SINGLE_TRACK]}}))
     return {"multi-track": multi, "single-track": single}

@@ -49,7 +49,7 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from dirl.learn.config import QUICK, TrainConfig, from_dict, option_names
+from dirl.learn.config import QUICK, TrainConfig, from_dict, merge, nest, option_names
 
 SAMPLERS = ("uniform", "quniform", "loguniform", "qloguniform", "randn", "qrandn", "randint", "qrandint",
             "lograndint", "qlograndint", "choice")
@@ -131,28 +131,9 @@ def _check_name(name: str, where: str) -> None:
         raise ValueError(f"{where}: {name} is set by the sweep for each trial")
 
 
-def _nest(flat: dict) -> dict:
-    out: dict = {}
-    for k, v in flat.items():
-        *path, last = k.split(".")
-        d = out
-        for part in path:
-            d = d.setdefault(part, {})
-        d[last] = v
-    return out
-
-
-def _merge(*ds: dict) -> dict:
-    out: dict = {}
-    for d in ds:
-        for k, v in d.items():
-            out[k] = _merge(out.get(k, {}), v) if isinstance(v, dict) else v
-    return out
-
-
 def _check_value(base: dict, name: str, value, where: str) -> None:
     try:
-        from_dict(TrainConfig, _merge(base, _nest({name: value})))
+        from_dict(TrainConfig, merge(base, nest({name: value})))
     except ValueError as e:
         raise ValueError(f"{where} {name} = {value!r}: {e}") from None
 
@@ -183,7 +164,7 @@ def load_sweep(path: str | Path, quick: bool | None = None, storage: str | None 
     if unknown := sorted(set(d) - KEYS):
         raise ValueError(f"{path}: unknown key(s) {', '.join(unknown)}; a sweep file has {', '.join(sorted(KEYS))}")
     quick = bool(d.get("quick", False)) if quick is None else quick
-    base_dict = _merge(QUICK if quick else {}, d.get("config", {}))
+    base_dict = merge(QUICK if quick else {}, d.get("config", {}))
     try:
         from_dict(TrainConfig, base_dict, where="config.")
     except ValueError as e:
@@ -300,7 +281,7 @@ def _trial(params: dict, base: dict, runs: str, threads: int) -> None:
     run.mkdir(parents=True, exist_ok=True)
     with open(run / "tries.jsonl", "a") as f:
         f.write(json.dumps({"pid": os.getpid(), "time": time.time(), "params": params}) + "\n")
-    cfg = _merge(base, _nest(params), {"run": {"progress": False}})
+    cfg = merge(base, nest(params), {"run": {"progress": False}})
     il_only = cfg.get("run", {}).get("algo") in ("il", "dagger")
     stopped = []
 
