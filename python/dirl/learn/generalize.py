@@ -138,7 +138,7 @@ def plot_how_far(tracks: list[str], rows: list[dict], path: Path) -> Path:
     colours = dict(zip(labels, ("tab:orange", "tab:blue", "tab:green"), strict=True))
     cols = min(5, len(tracks))
     nrows = -(-len(tracks) // cols)
-    fig, axes = plt.subplots(nrows, cols, figsize=(3.4 * cols, 3.4 * nrows + 0.6), squeeze=False)
+    fig, axes = plt.subplots(nrows, cols, figsize=(max(3.4 * cols, 7.5), 3.4 * nrows + 0.6), squeeze=False)
     for ax in axes.ravel():
         ax.set_axis_off()
     for ax, t in zip(axes.ravel(), tracks, strict=False):
