@@ -40,10 +40,12 @@ TRAIN_TRACKS = ("dirl-speedway", "dirl-technical", "dirl-spirals", "g-track-1", 
                 "a-speedway", "alpine-2", "e-track-3", "forza", "wheel-1")
 VALID_TRACKS = ("aalborg", "ruudskogen", "e-track-6", "michigan")
 SINGLE_TRACK = "g-track-1"
-SETTINGS = {"il": {"num_envs": 12, "labels": 12_000, "max_updates": 2_000},
+SETTINGS = {"il": {"num_envs": 12, "labels": 12_000, "max_updates": 2_000, "visual_randomization": 1.0},
             "eval": {"reference": False, "best": False}}
 """What the experiment sets over `dirl.train`'s defaults: one IL car per training track and 4x
-the labels and updates of a round (12 tracks instead of one); no reference-driver search (its
+the labels and updates of a round (12 tracks instead of one); the IL cars' looks randomised
+(on the validation tracks 28 of 64 drives failed with it, 34 without: docs/history.md); no
+reference-driver search (its
 headroom is a single-track question); DIRL's final policy only (best.pt is kept, not driven on
 every track: the time)."""
 QUICK_SETS = (2, 1, 1)
