@@ -333,9 +333,14 @@ def merge(*ds: dict) -> dict:
     return out
 
 
+def track_list(tracks) -> list:
+    """`tracks` as a list: one track (a name, path or `dirl.Track`) or several."""
+    return [tracks] if isinstance(tracks, (str, Path, dirl.Track)) else list(tracks)
+
+
 def track_args(tracks) -> dict:
     """The `dirl.VecEnv` arguments of a batch on `tracks` (one track, or several)."""
-    tracks = [tracks] if isinstance(tracks, (str, Path, dirl.Track)) else list(tracks)
+    tracks = track_list(tracks)
     return {"track": tracks[0]} if len(tracks) == 1 else {"tracks": tracks}
 
 
@@ -482,5 +487,5 @@ def saved_config(run: Path) -> TrainConfig:
     return load_file(path)
 
 
-__all__ = ["flatten", "nest", "merge", "track_args", "TrainConfig", "RunConfig", "ILConfig", "RLConfig", "EvalConfig", "QUICK", "load_file", "save_file",
+__all__ = ["flatten", "nest", "merge", "track_list", "track_args", "TrainConfig", "RunConfig", "ILConfig", "RLConfig", "EvalConfig", "QUICK", "load_file", "save_file",
            "from_dict", "to_dict", "with_quick", "option_names", "cli", "saved_config"]

@@ -281,7 +281,9 @@ def training_test(act: Act, tracks, *, reward: str = "eq7", action_repeat: int =
     (`SELECTION_SEED`, `seconds` each). Returns the first track's start-line row with, over
     every track, `selection_return` (mean over the starts), `selection_failures` (summed),
     `selection_horizon` (actions) and `line_laps` (tracks lapped from the start line)."""
-    tracks = [tracks] if isinstance(tracks, (str, dirl.Track)) or not hasattr(tracks, "__iter__") else list(tracks)
+    from dirl.learn.config import track_list
+
+    tracks = track_list(tracks)
     h = actions_in(seconds, action_repeat)
     rows, sel, failures = [], [], 0
     for track in tracks:

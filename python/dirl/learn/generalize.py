@@ -45,9 +45,8 @@ SETTINGS = {"il": {"num_envs": 12, "labels": 12_000, "max_updates": 2_000, "visu
 """What the experiment sets over `dirl.train`'s defaults: one IL car per training track and 4x
 the labels and updates of a round (12 tracks instead of one); the IL cars' looks randomised
 (on the validation tracks 28 of 64 drives failed with it, 34 without: docs/history.md); no
-reference-driver search (its
-headroom is a single-track question); DIRL's final policy only (best.pt is kept, not driven on
-every track: the time)."""
+reference-driver search (its headroom is a single-track question); DIRL's final policy only
+(best.pt is kept, not driven on every track: the time)."""
 QUICK_SETS = (2, 1, 1)
 """`--quick`: the first 2 training tracks, 1 validation and 1 test track, on `--quick` budgets."""
 POLICIES = (("single-track", "il", "IL, g-track-1 only"), ("multi-track", "il", "IL, multi-track"),
@@ -75,7 +74,7 @@ def track_sets(quick: bool) -> dict[str, list[str]]:
 def run_configs(sets: dict[str, list[str]], quick: bool, seed: int, out: Path, progress: bool) -> dict[str, TrainConfig]:
     """The two runs' configs: the multi-track DIRL run and the single-track IL baseline."""
     train = sets["training"]
-    evaluated = [t for t in (*sets["validation"], *sets["test"])]
+    evaluated = [*sets["validation"], *sets["test"]]
     common = {"run": {"seed": seed, "out": str(out / "runs"), "progress": progress},
               "eval": {"selection_tracks": sets["validation"]}}
     budgets = QUICK if quick else {}
