@@ -123,9 +123,12 @@ def test_generalize_quick_writes_its_report_and_reuses_finished_runs(tmp_path):
     sets = report["sets"]
     assert [len(sets[k]) for k in ("training", "validation", "test")] == [2, 1, 1]
     tracks = [t for k in ("training", "validation", "test") for t in sets[k]]
-    for label in ("IL, g-track-1 only", "IL, multi-track", "DIRL, multi-track"):
+    for label in ("IL, multi-track", "DIRL, multi-track"):
         assert label in md
         assert sorted(r["track"] for r in report["rows"] if r["label"] == label) == sorted(tracks)
+    for label in ("IL, g-track-1 only",):  # g-track-1, validation and test tracks
+        assert label in md
+        assert sorted(r["track"] for r in report["rows"] if r["label"] == label) == sorted(sets["validation"] + sets["test"])
     assert (out / "test_tracks_map.png").stat().st_size > 10_000
     multi = json.loads((out / "runs" / "multi-track" / "summary.json").read_text())
     assert multi["config"]["run"]["tracks"] == sets["training"][1:]

@@ -15,14 +15,15 @@ Two runs of `dirl.train`, each in `<out>/runs/`:
   (`run.tracks`; the expert labels every car's state on its own track), then DIRL on the same
   tracks in one multi-track batch;
 - `single-track`: the baseline, IL with DAgger on g-track-1 alone (the same IL settings, the
-  same choice on the validation tracks).
+  same choice on the validation tracks), evaluated on g-track-1 and the validation and test
+  tracks.
 
 Both are evaluated by the evaluation protocol (`dirl.learn.evaluate`: test starts, failures,
-distance before failure, a lap from the start line and from 4 lap points) on every track of the
-three sets. `generalize.md` says, track by track, whether each policy laps it from the start
-line, the share of each set it laps, and shows on a map of each test track how far each policy
-got from the start line. A study folder given again with `--out` reuses its finished runs and
-resumes an interrupted one (`dirl.train --resume`). With `--ray` the two runs are Ray tasks
+distance before failure, a lap from the start line and from 4 lap points), 16 test starts a
+track, every policy at action repeat 1. `generalize.md` says, track by track, whether each
+policy laps it from the start line, the share of each set it laps, and shows on a map of each
+test track how far each policy got from the start line. A study folder given again with
+`--out` reuses its finished runs and resumes an interrupted one (`dirl.train --resume`). With `--ray` the two runs are Ray tasks
 (`dirl.learn.distributed`).
 """
 from __future__ import annotations
@@ -41,17 +42,19 @@ TRAIN_TRACKS = ("dirl-speedway", "dirl-technical", "dirl-spirals", "g-track-1", 
 VALID_TRACKS = ("aalborg", "ruudskogen", "e-track-6", "michigan")
 SINGLE_TRACK = "g-track-1"
 SETTINGS = {"il": {"num_envs": 12, "labels": 12_000, "max_updates": 2_000, "visual_randomization": 1.0},
-            "eval": {"reference": False, "best": False}}
+            "eval": {"reference": False, "best": False, "starts": 16}}
 """What the experiment sets over `dirl.train`'s defaults: one IL car per training track and 4x
 the labels and updates of a round (12 tracks instead of one); the IL cars' looks randomised
 (on the validation tracks 28 of 64 drives failed with it, 34 without: docs/history.md); no
 reference-driver search (its headroom is a single-track question); DIRL's final policy only
-(best.pt is kept, not driven on every track: the time)."""
+(best.pt is kept, not driven on every track) and 16 test starts a track instead of 32 (the
+time: the 112 policy evaluations, 41 tracks for each multi-track policy and 30 for the
+baseline, fit the 3-hour budget on 2 CPU cores)."""
 QUICK_SETS = (2, 1, 1)
 """`--quick`: the first 2 training tracks, 1 validation and 1 test track, on `--quick` budgets."""
 POLICIES = (("single-track", "il", "IL, g-track-1 only"), ("multi-track", "il", "IL, multi-track"),
             ("multi-track", "dirl", "DIRL, multi-track"))
-"""The policies reported: (run, policy of its evaluation, label)."""
+"""The policies reported: (run, policy of its evaluation, label); all at action repeat 1."""
 
 
 def test_tracks() -> list[str]:
@@ -85,7 +88,7 @@ def run_configs(sets: dict[str, list[str]], quick: bool, seed: int, out: Path, p
         "eval": {"tracks": evaluated}}))
     single = from_dict(TrainConfig, merge(SETTINGS, budgets, common, {
         "run": {"algo": "dagger", "track": SINGLE_TRACK}, "il": {"num_envs": il_cars},
-        "eval": {"tracks": [t for t in (*train, *evaluated) if t != SINGLE_TRACK]}}))
+        "eval": {"tracks": [t for t in evaluated if t != SINGLE_TRACK]}}))  # its own track, validation, test
     return {"multi-track": multi, "single-track": single}
 
 
@@ -173,7 +176,7 @@ def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dic
         r["laps (line, points)"] = f"{'yes' if r['start_line_lap'] else 'no'}, {r['lap_points_lapped']}/{r['lap_points']}"
         r["failures"] = f"{r['test_failures']}/{r['test_starts']}"
         r["vs IL"] = (f"{r['paired_mean']:+.0f} [{r['paired_ci95'][0]:+.0f}, {r['paired_ci95'][1]:+.0f}]"
-                      if "vs" in r and r["label"] != POLICIES[0][2] else "")
+                      if "vs" in r and not r["label"].endswith(f"{SINGLE_TRACK} only") else "")
         r["line distance (m)"] = r["start_line_distance_m"]
     per_track = []
     for kind, tracks in sets.items():
