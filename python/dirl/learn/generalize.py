@@ -184,7 +184,8 @@ def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dic
             row = {"set": kind, "track": t}
             for _, _, lab in POLICIES:
                 r = next((r for r in rows if r["track"] == t and r["label"] == lab), None)
-                row[lab] = "" if r is None else ("laps" if r["start_line_lap"] else f"{r['start_line_distance_m']:.0f} m")
+                row[lab] = "" if r is None else ("laps" if r["start_line_lap"] else
+                                                 f"{max(0.0, r['start_line_distance_m']):.0f} m")  # not "-0 m" (rolled back)
             per_track.append(row)
     timing = {name: s.get("timing_s", {}).get("total", float("nan")) for name, s in summaries.items()}
     md = ["# One policy for many tracks", "",
