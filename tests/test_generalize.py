@@ -126,9 +126,9 @@ def test_generalize_quick_writes_its_report_and_reuses_finished_runs(tmp_path):
     for label in ("IL, multi-track", "DIRL, multi-track"):
         assert label in md
         assert sorted(r["track"] for r in report["rows"] if r["label"] == label) == sorted(tracks)
-    for label in ("IL, g-track-1 only",):  # g-track-1, validation and test tracks
-        assert label in md
-        assert sorted(r["track"] for r in report["rows"] if r["label"] == label) == sorted(sets["validation"] + sets["test"])
+    baseline = "IL, g-track-1 only"  # evaluated on g-track-1 (not in the quick sets), validation and test tracks
+    assert baseline in md
+    assert sorted(r["track"] for r in report["rows"] if r["label"] == baseline) == sorted(sets["validation"] + sets["test"])
     assert (out / "test_tracks_map.png").stat().st_size > 10_000
     multi = json.loads((out / "runs" / "multi-track" / "summary.json").read_text())
     assert multi["config"]["run"]["tracks"] == sets["training"][1:]

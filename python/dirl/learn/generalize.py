@@ -23,8 +23,8 @@ distance before failure, a lap from the start line and from 4 lap points), 16 te
 track, every policy at action repeat 1. `generalize.md` says, track by track, whether each
 policy laps it from the start line, the share of each set it laps, and shows on a map of each
 test track how far each policy got from the start line. A study folder given again with
-`--out` reuses its finished runs and resumes an interrupted one (`dirl.train --resume`). With `--ray` the two runs are Ray tasks
-(`dirl.learn.distributed`).
+`--out` reuses its finished runs and resumes an interrupted one (`dirl.train --resume`). With
+`--ray` the two runs are Ray tasks (`dirl.learn.distributed`).
 """
 from __future__ import annotations
 
@@ -48,8 +48,8 @@ the labels and updates of a round (12 tracks instead of one); the IL cars' looks
 (on the validation tracks 28 of 64 drives failed with it, 34 without: docs/history.md); no
 reference-driver search (its headroom is a single-track question); DIRL's final policy only
 (best.pt is kept, not driven on every track) and 16 test starts a track instead of 32 (the
-time: the 112 policy evaluations, 41 tracks for each multi-track policy and 30 for the
-baseline, fit the 3-hour budget on 2 CPU cores)."""
+time: 112 policy evaluations, 41 tracks for each multi-track policy and 30 for the baseline,
+against a 3-hour budget on 2 CPU cores; docs/benchmarks.md)."""
 QUICK_SETS = (2, 1, 1)
 """`--quick`: the first 2 training tracks, 1 validation and 1 test track, on `--quick` budgets."""
 POLICIES = (("single-track", "il", "IL, g-track-1 only"), ("multi-track", "il", "IL, multi-track"),
@@ -176,7 +176,7 @@ def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dic
         r["laps (line, points)"] = f"{'yes' if r['start_line_lap'] else 'no'}, {r['lap_points_lapped']}/{r['lap_points']}"
         r["failures"] = f"{r['test_failures']}/{r['test_starts']}"
         r["vs IL"] = (f"{r['paired_mean']:+.0f} [{r['paired_ci95'][0]:+.0f}, {r['paired_ci95'][1]:+.0f}]"
-                      if "vs" in r and not r["label"].endswith(f"{SINGLE_TRACK} only") else "")
+                      if "vs" in r and r["label"] != POLICIES[0][2] else "")
         r["line distance (m)"] = r["start_line_distance_m"]
     per_track = []
     for kind, tracks in sets.items():
