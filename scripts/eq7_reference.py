@@ -9,8 +9,8 @@ counts the returns in actions of k control steps, as `python -m dirl.train` does
 the family).
 
 `--il <il.pt>` also drives that IL policy and the eq7 plan with the IL policy's steering in
-place of the expert's: what a DIRL actor that keeps the IL steering (`configs/dirl-speed.toml`
-holds it 100x harder than the speed) can earn by its speed alone, if it drove the plan. The best
+place of the expert's: what a DIRL actor that keeps the IL steering (the default anchor holds
+it 100x harder than the speed) can earn by its speed alone, if it drove the plan. The best
 plan of a grid is a ceiling for the runs in practice (docs/history.md), not a proof that no
 speed policy does better.
 

@@ -67,10 +67,11 @@ def test_one_update_of_each_algorithm_changes_its_actor_and_critic(algo):
 
 
 def _collector(**rl):
+    """Two cars' collector; one-step transitions unless `n_step` is given (one stored a step)."""
     from dirl.learn.rl.collector import Collector
     from dirl.learn.rl.loop import ring_capacity
 
-    cfg = from_dict(TrainConfig, {"run": {"image_size": [32, 32]}, "rl": {"num_envs": 2} | rl})
+    cfg = from_dict(TrainConfig, {"run": {"image_size": [32, 32]}, "rl": {"num_envs": 2, "n_step": 1} | rl})
     learner = Learner(cfg, ILNet(NetConfig(image_size=(32, 32))), CPU)
     ring = dirl.ReplayRing(ring_capacity(cfg), learner.obs_shape, np.float32, seed=0)
     return Collector(cfg, learner, ring, np.random.default_rng(0)), ring
@@ -253,17 +254,19 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
         assert (run / f).is_file(), f
     summary = _summary(run)
     rows = {r["policy"]: r for r in summary["evaluation"]}
-    assert set(rows) == {"il", "dirl", "dirl-best", "reference"} and summary["baseline"]["dirl-speedway"] == "il"
+    # IL at its 20 ms and at the run's action repeat (2); the baseline is the better of the two.
+    baseline = summary["baseline"]["dirl-speedway"]
+    assert set(rows) == {"il", "il@k2", "dirl", "dirl-best", "reference"} and baseline in ("il", "il@k2")
     assert summary["rl"]["env_steps"] >= 600 and summary["rl"]["updates"] > 0
     tests = summary["rl"]["tests"]
     assert [t["env_steps"] for t in tests][:1] == [0] and len(tests) >= 3
-    # The split, end to end: before any update DIRL's policy is the IL policy, so its first
-    # test drive is the IL policy's drive from the same line and selection starts, figure for figure.
+    # The split, end to end: before any update DIRL's policy is the IL policy, so its first test
+    # drive is the IL policy's drive at k = 2 from the same line and selection starts, figure for figure.
     from dirl.learn.evaluate import evaluate_policy, net_policy, training_test
     from dirl.learn.split import load_il_checkpoint
 
     il_net, _ = load_il_checkpoint(run / "il" / "il.pt")
-    again = training_test(net_policy(il_net), "dirl-speedway", starts=2, seconds=2.0, line_steps=300)
+    again = training_test(net_policy(il_net), "dirl-speedway", action_repeat=2, starts=2, seconds=2.0, line_steps=300)
     for k in ("distance_m", "return_300", "steps", "failure", "selection_return", "selection_failures"):
         assert tests[0][k] == again[k], k
     # The final evaluation: every policy from the same test starts; the figures are the drives'.
@@ -271,15 +274,15 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     il = ev["dirl-speedway|il"]
     assert len(il["test_returns"]) == 2 and np.mean(il["test_returns"]) == pytest.approx(il["test_return"])
     assert il["test_returns"] == evaluate_policy(net_policy(il_net), "dirl-speedway", starts=2, seconds=2.0).returns.tolist()
-    d = ev["dirl-speedway|dirl"]
-    assert rows["dirl"]["paired_mean"] == pytest.approx(np.mean(np.subtract(d["test_returns"], il["test_returns"])))
+    d, base = ev["dirl-speedway|dirl"], ev[f"dirl-speedway|{baseline}"]
+    assert rows["dirl"]["paired_mean"] == pytest.approx(np.mean(np.subtract(d["test_returns"], base["test_returns"])))
     # dirl.view drives the run's policies: the IL policy from the start line as its test drive did.
     from dirl import view
 
     view.main(["--run", str(run), "--policy", "il", "--out", str(tmp_path / "view" / "il.gif"), "--steps", "300"])
     view.main(["--run", str(run), "--policy", "dirl-best", "--out", str(tmp_path / "view" / "best.gif"), "--steps", "40"])
     assert (tmp_path / "view" / "il_map.png").is_file() and (tmp_path / "view" / "best_grid.png").is_file()
-    _, path, _, row = view.record("dirl-speedway", 300, 5, (64, 64), act=net_policy(il_net))
+    _, path, _, row = view.record("dirl-speedway", 300, 5, (64, 64), act=net_policy(il_net), action_repeat=2)
     assert row["distance_m"] == tests[0]["distance_m"] and len(path) == tests[0]["steps"]
     # The saved config rebuilds the run: the same tree, and a learner with latest.pt's weights.
     from dirl.learn.config import load_file, with_quick
@@ -294,14 +297,26 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     assert all(torch.equal(v, saved[k]) for k, v in learner.agent.state_dict().items())
 
 
-def test_train_quick_with_the_shipped_preset(tmp_path):
-    r = run_cli(["dirl.train", "--quick", "--config", str(CONFIGS / "dirl-speed.toml"), "--run.out", str(tmp_path),
+#: A config file over the defaults, as a user writes one: another control rate, one-step
+#: targets, the critic without the true state.
+PRESET = '[rl]\naction_repeat = 4\nn_step = 1\ncritic_sensors = false\n'
+
+
+def _preset(tmp_path: Path) -> Path:
+    path = tmp_path / "preset.toml"
+    path.write_text(PRESET)
+    return path
+
+
+def test_train_quick_with_a_config_file_and_the_cli_over_it(tmp_path):
+    r = run_cli(["dirl.train", "--quick", "--config", str(_preset(tmp_path)), "--run.out", str(tmp_path / "runs"),
                  "--run.no-progress", "--rl.steps", "400"])
     assert r.returncode == 0, r.stderr[-3000:]
-    (run,) = list(tmp_path.iterdir())
+    (run,) = list((tmp_path / "runs").iterdir())
     assert "Action repeat 4" in (run / "report.md").read_text()
     c = _summary(run)["config"]
-    assert c["rl"]["critic_sensors"] and c["rl"]["n_step"] == 3 and c["rl"]["steps"] == 400  # the CLI over the file
+    assert not c["rl"]["critic_sensors"] and c["rl"]["n_step"] == 1 and c["rl"]["steps"] == 400  # the CLI over the file
+    # The defaults' IL stage learns the affordances beside the actions.
     from dirl.learn.data import AFFORDANCES
     from dirl.learn.split import load_il_checkpoint
     from dirl.learn.storage import load_dataset
@@ -404,9 +419,10 @@ def test_experiments_paper_quick_writes_every_claim_table_and_figure(tmp_path, s
     rep = json.loads((tmp_path / "experiment.json").read_text())
     policies = {(r["track"], r["policy"]) for r in rep["rows"]}
     for t in ("g-track-1", "dirl-technical", "dirl-spirals"):
-        for a in ("il (baseline)", "reference driver", "ddpg", "ddpg-features", "amddpg", "dirl", "dirl-no-anchor",
-                  "dirl (best.pt)"):
+        for a in ("reference driver", "ddpg", "ddpg-features", "amddpg", "dirl", "dirl-no-anchor", "dirl (best.pt)"):
             assert (t, a) in policies, (t, a)
+        # IL at 20 ms and at the runs' k = 2, the better of the two the baseline
+        assert {(t, "il (baseline)"), (t, "il@k2")} <= policies or {(t, "il"), (t, "il@k2 (baseline)")} <= policies, t
     assert ("g-track-1", "dirl-eq6") in policies
     assert all(np.isfinite(r["test return"]) for r in rep["rows"])
     # Equal settings: the RL runs differ only in the algorithm, the anchor of the ablation and the reward.
@@ -417,14 +433,14 @@ def test_experiments_paper_quick_writes_every_claim_table_and_figure(tmp_path, s
     assert len(rl) == 3 * 5 + 1
     norm = lambda c: {**to_dict(c.rl), "il_anchor": None}  # noqa: E731
     assert all(norm(c) == norm(rl[0]) for c in rl) and {c.rl.il_anchor for c in rl} == {0.0, TrainConfig().rl.il_anchor}
-    assert {c.rl.noise for c in rl} == {TrainConfig().noise}
+    assert {c.rl.noise for c in rl} == {TrainConfig().rl.noise}
 
 
 def test_experiments_config_is_checked_and_refuses_what_the_experiment_sets(tmp_path):
     from dirl.learn.experiments import read_experiment_config
 
-    shared = read_experiment_config(str(CONFIGS / "dirl-speed.toml"))
-    assert shared["rl"]["action_repeat"] == 4 and shared["il"] == {"affordances": 1.0}
+    shared = read_experiment_config(str(_preset(tmp_path)))
+    assert shared["rl"] == {"action_repeat": 4, "n_step": 1, "critic_sensors": False}
     for text, match in (('[run]\nreward = "eq6"\n', "set by the experiment"), ("[rl]\nno_such_option = 1\n", "unknown option"),
                         ("[rl]\naction_repeat = 0\n", "rl.action_repeat")):
         bad = tmp_path / "bad.toml"
@@ -435,11 +451,11 @@ def test_experiments_config_is_checked_and_refuses_what_the_experiment_sets(tmp_
 
 def test_experiments_paper_quick_with_a_config_gives_it_to_every_run(tmp_path):
     r = run_cli(["dirl.experiments", "paper", "--quick", "--seeds", "1", "--out", str(tmp_path), "--no-progress",
-                 "--tracks", "dirl-speedway", "--algos", "dirl,amddpg", "--config", str(CONFIGS / "dirl-speed.toml")],
+                 "--tracks", "dirl-speedway", "--algos", "dirl,amddpg", "--config", str(_preset(tmp_path))],
                 timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     md = (tmp_path / "experiment.md").read_text()
-    assert "dirl-speed.toml" in md and "il@k4" in md
+    assert "preset.toml" in md and "il@k4" in md
     from dirl.learn.config import load_file
 
     configs = {}
@@ -447,7 +463,7 @@ def test_experiments_paper_quick_with_a_config_gives_it_to_every_run(tmp_path):
         c = load_file(run / "config.toml")
         configs[(c.run.algo, c.run.reward)] = c
     assert set(configs) == {("dagger", "eq7"), ("dirl", "eq7"), ("dirl", "eq6"), ("amddpg", "eq7")}
-    assert all(c.rl.action_repeat == 4 and c.il.affordances == 1.0 and c.rl.critic_sensors for c in configs.values())
+    assert all(c.rl.action_repeat == 4 and c.rl.n_step == 1 and not c.rl.critic_sensors for c in configs.values())
     assert configs[("amddpg", "eq7")].rl.noise == configs[("dirl", "eq7")].rl.noise == 1.0
 
 

@@ -299,7 +299,7 @@ def test_config_every_option_round_trips_through_toml_and_is_in_help(tmp_path):
     assert load_file(tmp_path / "c.toml") == cfg
     assert load_file(tmp_path / "c.toml").run.image_size == (48, 64)
     save_file(TrainConfig(), tmp_path / "d.toml")
-    assert load_file(tmp_path / "d.toml") == TrainConfig()  # None (rl.noise) round-trips as absent
+    assert load_file(tmp_path / "d.toml") == TrainConfig()
     out = subprocess.run([sys.executable, "-m", "dirl.train", "--help"], capture_output=True, text=True, timeout=120,
                          env={"COLUMNS": "200", "PATH": ""})
     assert out.returncode == 0, out.stderr
@@ -315,7 +315,6 @@ def test_config_every_option_round_trips_through_toml_and_is_in_help(tmp_path):
     ({"rl": {"ou_theta": [0, 1, 1]}}, "rl.ou_theta"), ({"rl": {"ou_sigma": [0.1, 0.2]}}, "rl.ou_sigma"),
     ({"rl": {"action_repeat": 0}}, "rl.action_repeat"), ({"il": {"affordances": -1.0}}, "il.affordances"),
     ({"rl": {"batch_size": "big"}}, "rl.batch_size"), ({"rl": {"updates_per_step": 0}}, "rl.updates_per_step"),
-    ({"run": {"algo": "ddpg"}, "rl": {"critic_sensors": True}}, "rl.critic_sensors"),
     ({"run": {"reward": "eq9"}}, "run.reward"), ({"rl": {"steps": 0, "episodes": 0}}, "rl.steps"),
 ])
 def test_bad_options_are_refused_with_their_name(bad, match):
@@ -323,15 +322,16 @@ def test_bad_options_are_refused_with_their_name(bad, match):
         from_dict(TrainConfig, bad)
 
 
-def test_the_shipped_preset_parses():
-    from pathlib import Path
+def test_the_critic_sees_the_sensors_only_beside_stored_features():
+    assert TrainConfig().critic_sees_sensors  # dirl, frozen encoder
+    assert from_dict(TrainConfig, {"run": {"algo": "amddpg"}}).critic_sees_sensors
+    assert not from_dict(TrainConfig, {"run": {"algo": "ddpg"}}).critic_sees_sensors  # the ring stores images
+    assert not from_dict(TrainConfig, {"rl": {"encoder_lr": 1e-4}}).critic_sees_sensors
+    assert not from_dict(TrainConfig, {"rl": {"critic_sensors": False}}).critic_sees_sensors
+    from dirl.learn.rl.learner import Learner
 
-    from dirl.learn.config import load_file
-
-    cfg = load_file(Path(__file__).parent.parent / "configs" / "dirl-speed.toml")
-    assert cfg.rl.action_repeat == 4 and cfg.rl.critic_sensors and cfg.rl.il_anchor_dims == (10.0, 0.1, 0.1)
-    assert cfg.il.affordances == 1.0 and cfg.noise == 1.0 and TrainConfig().noise == 0.3
-    assert from_dict(TrainConfig, {"run": {"algo": "ddpg"}}).noise == 1.0
+    ddpg = Learner(from_dict(TrainConfig, {"run": {"algo": "ddpg"}}), None, CPU)
+    assert ddpg.stores_images and ddpg.sensor_columns is None
 
 
 def test_dagger_beta_schedule_is_as_documented():
@@ -485,7 +485,7 @@ def test_the_collectors_copy_of_the_actor_follows_the_learner_after_each_update(
 
     learner = Learner(from_dict(TrainConfig, {"run": {"algo": "ddpg-features"}, "rl": {"batch_size": 8}}), ILNet(), CPU)
     copy_ = learner.actor_copy()
-    stored = np.random.default_rng(0).standard_normal((8, 50)).astype(np.float32)
+    stored = np.random.default_rng(0).standard_normal((8, learner.stored_dim)).astype(np.float32)
     ring = dirl.ReplayRing(64, learner.obs_shape, np.float32, seed=0)
     ring.add_batch(stored, np.random.default_rng(1).random((8, 3), dtype=np.float32), np.ones(8, np.float32) * 50,
                    np.zeros(8, bool), np.zeros(8, bool), stored)

@@ -7,7 +7,7 @@ sections (`[rl] batch_size = 256`), and a run folder's `config.toml` is the tree
 used it, from which `--resume` rebuilds the run.
 
     cfg = TrainConfig()                                  # the defaults: DIRL on dirl-speedway
-    cfg = load_file("configs/dirl-speed.toml")           # a file over the defaults
+    cfg = load_file("my.toml")                           # a file over the defaults
     cfg = replace(cfg, rl=replace(cfg.rl, steps=80_000))
     save_file(cfg, "run/config.toml"); assert load_file("run/config.toml") == cfg
 """
@@ -106,9 +106,9 @@ class ILConfig:
     visual_randomization: float = 0.0
     """Strength in [0, 1] of the collecting cars' visual domain randomisation: colours,
     brightness, sky, light and camera jitter drawn per car and episode (docs/rendering.md; 0: off)."""
-    affordances: float = 0.0
+    affordances: float = 1.0
     """Weight of an affordance loss: the features also learn the speed, trackPos, angle and
-    distance to the next curve (0: off)."""
+    distance to the next curve, which the RL actor reading them then knows (0: off)."""
 
     def __post_init__(self):
         for name in ("labels", "num_envs", "epochs", "batch_size"):
@@ -154,31 +154,36 @@ class RLConfig:
     critic_lr: float = 1e-3
     encoder_lr: float = 0.0
     """dirl: fine-tune the IL encoder at this rate (0: frozen; the ring then stores features)."""
-    noise: float | None = None
-    """Initial scale of the OU exploration noise, falling linearly to a tenth over the run.
-    None: 0.3 for dirl (it starts from a policy that drives), 1.0 for random actors."""
+    noise: float = 1.0
+    """Initial scale of the OU exploration noise, falling linearly to a tenth over the run (the
+    same for every algorithm)."""
     ou_theta: Triple = (0.6, 1.0, 1.0)
     """Mean-reversion rates (1/s) of the OU noise of steer, throttle and brake."""
-    ou_mu: Triple = (0.0, 0.5, -0.1)
-    """Means of the OU noise of steer, throttle and brake."""
-    ou_sigma: Triple = (0.3, 0.1, 0.05)
-    """Sigmas of the OU noise of steer, throttle and brake (stationary spread sigma / sqrt(2 theta))."""
+    ou_mu: Triple = (0.0, 0.0, 0.0)
+    """Means of the OU noise of steer, throttle and brake (0: easing off and braking are
+    explored as much as accelerating)."""
+    ou_sigma: Triple = (0.1, 0.3, 0.3)
+    """Sigmas of the OU noise of steer, throttle and brake (stationary spread sigma / sqrt(2 theta)):
+    the speed is explored more than the steering."""
     reward_scale: float = 1.0
     """The learner's rewards are the env's times this (every log keeps the env's)."""
-    n_step: int = 1
+    n_step: int = 3
     """Rewards summed into one stored transition, which bootstraps with gamma ** n (1: one-step)."""
-    action_repeat: int = 1
+    action_repeat: int = 2
     """Each action is held for this many 20 ms control steps (rewards summed); every RL and
     test-drive step count then counts actions. The IL stage stays at 20 ms."""
-    critic_sensors: bool = False
-    """Asymmetric actor-critic (frozen encoder only): the critic also sees the true state; the
-    actor, and so the policy, sees only the image."""
+    critic_sensors: bool = True
+    """Asymmetric actor-critic: the critic also sees the true state; the actor, and so the
+    policy, sees only the image. Only where the ring stores the frozen encoder's features
+    (dirl with rl.encoder_lr 0, ddpg-features, amddpg); DDPG from pixels and a fine-tuned
+    encoder ignore it (`TrainConfig.critic_sees_sensors`)."""
     critic_hidden: int = 256
     """Units of each of the critic's two hidden layers."""
-    il_anchor: float = 10.0
+    il_anchor: float = 1.0
     """dirl: weight of the pull of the actor towards the IL actor, TD3+BC's form (0: plain DDPG)."""
-    il_anchor_dims: Triple = (1.0, 1.0, 1.0)
-    """dirl: relative weights of that pull on steer, throttle and brake."""
+    il_anchor_dims: Triple = (10.0, 0.1, 0.1)
+    """dirl: relative weights of that pull on steer, throttle and brake (the steering held to
+    IL's, the speed free to change)."""
     pixel_encoder: Literal["shared", "separate"] = "shared"
     """ddpg: one encoder trained by the critic, read by the actor (DrQ-v2), or one each."""
     amddpg_k: int = 3
@@ -201,7 +206,7 @@ class RLConfig:
             _check(_finite(getattr(self, name)) and getattr(self, name) > 0, f"rl.{name}", "must be > 0")
         _check(_finite(self.encoder_lr, self.il_anchor) and self.encoder_lr >= 0 and self.il_anchor >= 0,
                "rl.encoder_lr/il_anchor", "must be >= 0")
-        _check(self.noise is None or (_finite(self.noise) and self.noise >= 0), "rl.noise", f"must be >= 0, got {self.noise}")
+        _check(_finite(self.noise) and self.noise >= 0, "rl.noise", f"must be >= 0, got {self.noise}")
         for name, low in (("ou_theta", 0.0), ("ou_mu", -math.inf), ("ou_sigma", 0.0), ("il_anchor_dims", 0.0)):
             xs = getattr(self, name)
             _check(len(xs) == 3 and _finite(*xs) and all(x >= low for x in xs), f"rl.{name}",
@@ -261,10 +266,6 @@ class TrainConfig:
     eval: EvalConfig = field(default_factory=EvalConfig)
 
     def __post_init__(self):
-        rl = self.rl
-        if rl.critic_sensors and self.run.algo in RL_ALGOS:  # the IL algorithms have no critic: unused
-            _check(self.run.algo in FROZEN_ENCODER_ALGOS and rl.encoder_lr == 0, "rl.critic_sensors",
-                   "needs a frozen encoder: run.algo dirl (rl.encoder_lr 0), ddpg-features or amddpg")
         if self.run.reward not in dirl.REWARDS:  # the simulator is the authority on its rewards
             raise ValueError(f"run.reward: one of {', '.join(dirl.REWARDS)}, got {self.run.reward!r}")
         n = len(self.train_tracks)
@@ -289,11 +290,10 @@ class TrainConfig:
         return tuple(dict.fromkeys((*self.train_tracks, *self.eval.tracks)))
 
     @property
-    def noise(self) -> float:
-        """The initial exploration noise scale (`rl.noise`, or its default for the algorithm)."""
-        if self.rl.noise is not None:
-            return self.rl.noise
-        return 0.3 if self.run.algo == "dirl" else 1.0
+    def critic_sees_sensors(self) -> bool:
+        """`rl.critic_sensors`, where the ring stores the frozen encoder's features (the sensors
+        are stored beside them): dirl with rl.encoder_lr 0, ddpg-features and amddpg."""
+        return self.rl.critic_sensors and self.run.algo in FROZEN_ENCODER_ALGOS and self.rl.encoder_lr == 0
 
 
 QUICK = {"il": {"labels": 256, "dagger_rounds": 1, "epochs": 2},

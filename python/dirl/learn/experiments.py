@@ -10,7 +10,7 @@ DDPG-features and AMDDPG (the frozen IL encoder, a random actor), DIRL (the IL a
 `dirl-no-anchor`, DIRL without its pull towards the IL actor (an ablation: the anchor is DIRL's
 own addition, not the paper's). On the first track also DIRL with eq6. Every RL run has the
 same settings (`--config FILE`, a `dirl.train` file, over the defaults; the same exploration
-noise for all) and budget (`--steps`, 20,000 env steps): they differ only in what the paper
+noise for all) and budget (`--steps`, 40,000 env steps): they differ only in what the paper
 compares, the encoder and the actor's initialisation, and in the anchor for DIRL.
 
 Every policy is evaluated by `dirl.learn.evaluate`'s protocol (docs/learning.md): the same 32
@@ -87,8 +87,9 @@ DIRL_ONLY = ("rl.il_anchor", "rl.il_anchor_dims")
 EXPERIMENT_OWNED = ("run.algo", "run.track", "run.seed", "run.reward", "rl.steps", "run.out", "run.il_checkpoint",
                     "run.progress", "eval.il", "eval.reference")
 """What the experiment sets for each run itself; `--config` may not."""
-PAPER_STEPS = 20_000
-"""RL env steps of a run in `paper` unless `--steps`. `dirl.train` alone defaults to 40,000."""
+PAPER_STEPS = TrainConfig().rl.steps
+"""RL env steps of a run in `paper` unless `--steps`: `dirl.train`'s budget (40,000). With the
+defaults DIRL dips below its IL policy in its first 10,000-20,000 env steps (docs/history.md)."""
 
 
 def read_experiment_config(path: str) -> dict:
@@ -140,7 +141,7 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
     shared = read_experiment_config(config) if config else {}
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    noise = from_dict(TrainConfig, merge(shared, {"run": {"algo": "dirl"}})).noise
+    noise = from_dict(TrainConfig, shared).rl.noise
     jobs = paper_jobs(tracks, seeds, quick, out, steps, progress, il_from, algos, shared, first_seed, noise)
     outcomes = execute(jobs, ray, threads=threads, status_dir=out)
     wall = time.perf_counter() - t0
@@ -148,7 +149,7 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
              + (f"`{config}` ({', '.join(f'{k} = {v}' for k, v in flatten(shared).items())})" if config else "dirl.train's defaults")
              + f"; {', '.join(DIRL_ONLY)} act on DIRL only. `dirl-no-anchor` is DIRL with rl.il_anchor = 0."
              + (" DDPG from pixels has no frozen encoder, so its critic sees the image, not the true state "
-                "(rl.critic_sensors is off for it)." if flatten(shared).get("rl.critic_sensors") else "")]
+                "(it ignores rl.critic_sensors)." if from_dict(TrainConfig, shared).rl.critic_sensors else "")]
     path = write_experiment_report(out, tracks, load_study(out), wall, notes)
     append_runs_section(path, outcomes)
     return path
@@ -181,8 +182,7 @@ def paper_jobs(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int
             for name, reward in runs:
                 cfg = merge(base, ALGO_SETTINGS[name],
                              {"run": {"reward": reward, "il_checkpoint": il_ck if name != "ddpg" else ""},
-                              "eval": {"il": False, "reference": False}},
-                             {"rl": {"critic_sensors": False}} if name == "ddpg" else {})
+                              "eval": {"il": False, "reference": False}})
                 jobs.append(Job(f"{track_label(track)} seed {seed} {name}{'' if reward == 'eq7' else '-' + reward}", cfg,
                                 reserve_run_dir(cfg), after=() if name == "ddpg" else (il_name,)))
     return jobs

@@ -37,7 +37,7 @@ class Collector:
         self.member_of_car = np.arange(rl.num_envs) % learner.agent.k
         self.ended = np.zeros(rl.num_envs, bool)
         self.n_step = NStepAccumulator(rl.n_step, rl.gamma, rl.num_envs)
-        self.noise_start, self.decay = cfg.noise, noise_decay_steps(cfg)
+        self.noise_start, self.decay = cfg.rl.noise, noise_decay_steps(cfg)
         self.steps = 0
         self.ep_return = np.zeros(rl.num_envs)
         self.ep_len = np.zeros(rl.num_envs, int)

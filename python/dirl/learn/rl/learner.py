@@ -13,7 +13,7 @@ the replay ring stores for it.
   actors, each with its own share of the cars, trained from one replay; the aggregate policy's
   action is the mean of theirs.
 
-With `rl.critic_sensors` the stored observation is the features followed by `CRITIC_SENSORS`,
+With `rl.critic_sensors` (`TrainConfig.critic_sees_sensors`) the stored observation is the features followed by `CRITIC_SENSORS`,
 scaled: the critic reads all of it, the actor only the features.
 """
 from __future__ import annotations
@@ -46,7 +46,9 @@ class FirstColumns(nn.Module):
         self.n = n
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x[:, : self.n]
+        # contiguous: the actor's matrix product then takes the same kernel, and gives the same
+        # bits, as on features stored alone (a strided view can round differently)
+        return x[:, : self.n].contiguous()
 
 
 def build_agent(cfg: TrainConfig, il_net: ILNet | None) -> tuple[DDPG, nn.Module | None, int]:
@@ -56,10 +58,11 @@ def build_agent(cfg: TrainConfig, il_net: ILNet | None) -> tuple[DDPG, nn.Module
     if algo in FROZEN_ENCODER_ALGOS and il_net is None:
         raise ValueError(f"algo {algo} needs an IL stage (its perception network)")
     fdim = net_cfg.feature_dim if net_cfg else 50
-    sdim = fdim + (len(CRITIC_SENSORS) if rl.critic_sensors else 0)
+    sensors = cfg.critic_sees_sensors
+    sdim = fdim + (len(CRITIC_SENSORS) if sensors else 0)
     common = dict(gamma=rl.gamma, n_step=rl.n_step, tau=rl.tau, actor_lr=rl.actor_lr, critic_lr=rl.critic_lr,
                   critic_hidden=rl.critic_hidden)
-    features = FirstColumns(fdim) if rl.critic_sensors else None
+    features = FirstColumns(fdim) if sensors else None
     frozen = None
     if algo in FROZEN_ENCODER_ALGOS:
         frozen = copy.deepcopy(il_net.perception).eval().requires_grad_(False)
@@ -74,7 +77,7 @@ def build_agent(cfg: TrainConfig, il_net: ILNet | None) -> tuple[DDPG, nn.Module
             return agent, None, sdim
         if rl.il_anchor > 0:
             anchor = copy.deepcopy(il_net.action)
-            anchor = nn.Sequential(FirstColumns(fdim), anchor) if rl.critic_sensors else anchor
+            anchor = nn.Sequential(FirstColumns(fdim), anchor) if sensors else anchor
         agent = DDPG([actor], sdim, **common, actor_encoder=features, anchor=anchor, il_anchor=rl.il_anchor,
                      il_anchor_dims=rl.il_anchor_dims)
     elif algo in ("ddpg-features", "amddpg"):
@@ -111,7 +114,7 @@ class Learner:
             self.encoder.to(device)
         self.stores_images = self.encoder is None
         self.sensor_columns = self.sensor_scale = None
-        if cfg.rl.critic_sensors:
+        if cfg.critic_sees_sensors:
             self.sensor_columns = np.array([dirl.SENSOR_NAMES.index(k) for k in CRITIC_SENSORS])
             self.sensor_scale = np.array(list(CRITIC_SENSORS.values()), np.float32)
         self._sample = None
