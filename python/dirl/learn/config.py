@@ -188,8 +188,9 @@ class RLConfig:
     """ddpg: one encoder trained by the critic, read by the actor (DrQ-v2), or one each."""
     amddpg_k: int = 3
     """amddpg: sub-policies, trained as one batched computation."""
-    max_episode_steps: int = 1500
-    """Training episodes are truncated after this many actions."""
+    max_episode_steps: int = 300
+    """Training episodes are truncated after this many actions (12 s at k = 2: with 32 cars and
+    40,000 env steps each car starts about four times, from rest, as every test drive does)."""
     random_start: bool = True
     """Training episodes start at random points of the track."""
 
