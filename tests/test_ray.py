@@ -69,10 +69,12 @@ def test_paper_quick_on_ray_writes_the_serial_report_with_the_same_figures(tmp_p
     runs = json.loads((r / "runs.json").read_text())
     assert [(o["status"], o["tries"]) for o in runs] == [("done", 1)] * 3
     # Live progress: each run's start and test drives, and the table in the study folder.
-    assert "dirl-speedway seed 0 dirl: test drive at 600 env steps" in on_ray.stdout, on_ray.stdout[-3000:]
+    # (the last test drive comes after the budget's 600 env steps: a step adds every car that is not resetting)
+    drives = [int(n) for n in re.findall(r"dirl-speedway seed 0 dirl: test drive at (\d+) env steps", on_ray.stdout)]
+    assert drives and max(drives) >= 600, on_ray.stdout[-3000:]
     assert "dirl-speedway seed 0 il: test drive at IL round 1" in on_ray.stdout
     progress = (r / "progress.md").read_text()
-    assert "3 done" in progress and "600 env steps" in progress
+    assert "3 done" in progress and f"{max(drives)} env steps" in progress
 
 
 def test_a_killed_worker_is_retried_and_its_run_continues_from_its_checkpoint(tmp_path):
