@@ -141,22 +141,22 @@ def run_paper(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int 
     shared = read_experiment_config(config) if config else {}
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    noise = from_dict(TrainConfig, shared).rl.noise
-    jobs = paper_jobs(tracks, seeds, quick, out, steps, progress, il_from, algos, shared, first_seed, noise)
+    every = from_dict(TrainConfig, shared).rl  # the RL settings every run shares
+    jobs = paper_jobs(tracks, seeds, quick, out, steps, progress, il_from, algos, shared, first_seed)
     outcomes = execute(jobs, ray, threads=threads, status_dir=out)
     wall = time.perf_counter() - t0
-    notes = [f"Every RL run: {steps or 'the --quick'} env steps, exploration noise {noise:g}, and the settings of "
+    notes = [f"Every RL run: {steps or 'the --quick'} env steps, exploration noise {every.noise:g}, and the settings of "
              + (f"`{config}` ({', '.join(f'{k} = {v}' for k, v in flatten(shared).items())})" if config else "dirl.train's defaults")
              + f"; {', '.join(DIRL_ONLY)} act on DIRL only. `dirl-no-anchor` is DIRL with rl.il_anchor = 0."
              + (" DDPG from pixels has no frozen encoder, so its critic sees the image, not the true state "
-                "(it ignores rl.critic_sensors)." if from_dict(TrainConfig, shared).rl.critic_sensors else "")]
+                "(it ignores rl.critic_sensors)." if every.critic_sensors else "")]
     path = write_experiment_report(out, tracks, load_study(out), wall, notes)
     append_runs_section(path, outcomes)
     return path
 
 
 def paper_jobs(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int | None, progress: bool,
-               il_from: str, algos: tuple[str, ...], shared: dict, first_seed: int, noise: float) -> list[Job]:
+               il_from: str, algos: tuple[str, ...], shared: dict, first_seed: int) -> list[Job]:
     """The runs of `paper`, in the order a serial study runs them, each checked and given its
     run folder under out/runs: per seed and track the IL stage, then the RL runs from it
     (DDPG from pixels needs no IL stage)."""
@@ -164,8 +164,7 @@ def paper_jobs(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int
     for seed in range(first_seed, first_seed + seeds):
         for ti, track in enumerate(tracks):
             base = merge(QUICK if quick else {}, shared, {"run": {"track": track, "seed": seed, "out": str(out / "runs"),
-                                                                    "progress": progress, "reward": "eq7"},
-                                                            "rl": {"noise": noise}})
+                                                                    "progress": progress, "reward": "eq7"}})
             if steps:
                 base = merge(base, {"rl": {"steps": steps}})
             reuse = Path(il_from) / f"{track_label(track)}__dagger__{seed}" / "il.pt" if il_from else None

@@ -20,9 +20,9 @@ Two runs of `dirl.train`, each in `<out>/runs/`:
 
 Both are evaluated by the evaluation protocol (`dirl.learn.evaluate`: test starts, failures,
 distance before failure, a lap from the start line and from 4 lap points), 16 test starts a
-track, IL at its 20 ms and DIRL at the run's action repeat. `generalize.md` says, track by track, whether each
-policy laps it from the start line, the share of each set it laps, and shows on a map of each
-test track how far each policy got from the start line. A study folder given again with
+track, IL at its 20 ms and DIRL at the run's action repeat. `generalize.md` says, track by
+track, whether each policy laps it from the start line, the share of each set it laps, and
+shows on a map of each test track how far each policy got from the start line. A study folder given again with
 `--out` reuses its finished runs and resumes an interrupted one (`dirl.train --resume`). With
 `--ray` the two runs are Ray tasks (`dirl.learn.distributed`).
 """
@@ -54,7 +54,8 @@ QUICK_SETS = (2, 1, 1)
 """`--quick`: the first 2 training tracks, 1 validation and 1 test track, on `--quick` budgets."""
 POLICIES = (("single-track", "il", "IL, g-track-1 only"), ("multi-track", "il", "IL, multi-track"),
             ("multi-track", "dirl", "DIRL, multi-track"))
-"""The policies reported: (run, policy of its evaluation, label); IL at its 20 ms, DIRL at the run's action repeat."""
+"""The policies reported: (run, policy of its evaluation, label); IL at its 20 ms, DIRL at the
+run's action repeat."""
 
 
 def test_tracks() -> list[str]:

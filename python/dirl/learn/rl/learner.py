@@ -13,8 +13,9 @@ the replay ring stores for it.
   actors, each with its own share of the cars, trained from one replay; the aggregate policy's
   action is the mean of theirs.
 
-With `rl.critic_sensors` (`TrainConfig.critic_sees_sensors`) the stored observation is the features followed by `CRITIC_SENSORS`,
-scaled: the critic reads all of it, the actor only the features.
+With `rl.critic_sensors` (`TrainConfig.critic_sees_sensors`) the stored observation is the
+features followed by `CRITIC_SENSORS`, scaled: the critic reads all of it, the actor only the
+features.
 """
 from __future__ import annotations
 
