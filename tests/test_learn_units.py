@@ -603,8 +603,9 @@ def test_the_experiments_verdicts_on_made_up_results():
                 "points": [points], "first_lap_episodes": list(first)}
 
     def claims(dirl_a, base=(10,), amddpg=(5,)):
-        cmp = {t: {"per_seed": {}, "rows": {"dirl": dirl_a if t == "a" else row(),
-                                             "ddpg": row(first=base), "amddpg": row(first=amddpg)}} for t in ("a", "b")}
+        baselines = {"ddpg": base, "amddpg": amddpg}
+        cmp = {t: {"per_seed": {}, "rows": {"dirl": dirl_a if t == "a" else row()}
+                   | {b: row(first=f) for b, f in baselines.items() if f is not False}} for t in ("a", "b")}
         return [c["holds"] for c in paper_claims(cmp, ["a", "b"])[:3]]
     assert claims(row()) == ["yes", "yes", "yes"]
     assert claims(row(lo=-1.0))[0] == "no" and claims(row(head=0.3))[0] == "no" and claims(row(fails=1))[0] == "no"
@@ -612,3 +613,7 @@ def test_the_experiments_verdicts_on_made_up_results():
     assert claims(row(), amddpg=(3,))[2] == "no"  # DIRL 2 against 3: not half
     assert claims(row(), base=(None,), amddpg=(None,))[2] == "yes"  # they never lap
     assert claims(row(first=(None,)))[2] == "no"
+    # A baseline not run leaves the claim unmeasured against it rather than refuted.
+    assert claims(row(), base=False)[2] == "yes against amddpg; ddpg not run"
+    assert claims(row(), base=False, amddpg=(3,))[2] == "no"
+    assert claims(row(), base=False, amddpg=False)[2] == "not measured"

@@ -286,25 +286,35 @@ def paper_claims(cmp: dict, tracks: list[str]) -> list[dict]:
                                                        for sd, ln, pts in zip(r["seeds"], r["line_lap"], r["points"], strict=True)))
     claims.append({"claim": "DIRL's final policy laps every track from the start line and from >= 3 of 4 lap points",
                    "measured": "; ".join(parts) or "n/a", "holds": "yes" if done and all(done) else "no"})
-    parts, holds = [], []
+    parts, holds, missing = [], [], set()
+    fmt = lambda xs: "never" if all(x is None for x in xs) else ", ".join("-" if x is None else str(x) for x in xs)  # noqa: E731
+    mean = lambda xs: None if any(x is None for x in xs) else float(np.mean(xs))  # noqa: E731
     for t in tracks:
         rows = cmp[t]["rows"]
         if "dirl" not in rows:
             continue
-        fmt = lambda xs: "never" if all(x is None for x in xs) else "/".join("-" if x is None else str(x) for x in xs)  # noqa: E731
-        mean = lambda xs: None if any(x is None for x in xs) else float(np.mean(xs))  # noqa: E731
         dm = mean(rows["dirl"]["first_lap_episodes"])
+        vs = []
         for b in ("ddpg", "amddpg"):
             if b not in rows:
-                parts.append(f"{track_label(t)}: {b} not run")
-                holds.append(False)
+                missing.add(b)
                 continue
             bl = rows[b]["first_lap_episodes"]
-            parts.append(f"{track_label(t)}: DIRL {fmt(rows['dirl']['first_lap_episodes'])} vs {b} {fmt(bl)}")
+            vs.append(f"{b} {fmt(bl)}")
             holds.append(dm is not None and (all(x is None for x in bl) or (mean(bl) is not None and dm < 0.5 * mean(bl))))
+        parts.append(f"{track_label(t)}: DIRL {fmt(rows['dirl']['first_lap_episodes'])} vs " + (", ".join(vs) or "nothing"))
+    # A baseline that was not run leaves the claim unmeasured against it, not refuted.
+    ran = sorted({"ddpg", "amddpg"} - missing)
+    if holds and not all(holds):
+        verdict = "no"
+    elif not holds:
+        verdict = "not measured"
+    else:
+        verdict = "yes" if not missing else f"yes against {', '.join(ran)}; {', '.join(sorted(missing))} not run"
     claims.append({"claim": "DIRL needs fewer than half the training episodes of DDPG and AMDDPG to a first lap "
-                            "(from the start line, greedy test drives)",
-                   "measured": "; ".join(parts) or "n/a", "holds": "yes" if holds and all(holds) else "no"})
+                            "(from the start line, greedy test drives; episodes per seed)",
+                   "measured": "; ".join(parts) + (f" ({', '.join(sorted(missing))} not run)" if missing else "")
+                   if parts else "n/a", "holds": verdict})
     claims.append(smoothness_claim(cmp, tracks[0]))
     return claims
 
@@ -381,7 +391,7 @@ def write_experiment_report(out: Path, tracks: list[str], runs: dict, wall: floa
                            "headroom (mean ± sd)": _mean_sd(r["headroom"]),
                            "failures (all seeds)": f"{sum(r['failures'])} (IL {sum(r['il_failures'])})",
                            "line laps": f"{sum(r['line_lap'])}/{len(r['line_lap'])}",
-                           "points lapped": "/".join(map(str, r["points"]))})
+                           "lap points lapped (of 4, per seed)": ", ".join(map(str, r["points"]))})
     claims = paper_claims(cmp, tracks)
     plots = []
     t1 = tracks[0]
@@ -581,7 +591,10 @@ def main(argv: list[str] | None = None) -> None:
         runs = load_study(Path(a.out))
         if not runs:
             p.error(f"report: no runs under {a.out}/runs")
-        tracks = [t.strip() for t in a.tracks.split(",") if t.strip()] or list(dict.fromkeys(t for _, t, _ in runs))
+        # The study's own order (the eq6 run is on the first track), other tracks after it by name.
+        order = [track_label(t) for t in default]
+        tracks = [t.strip() for t in a.tracks.split(",") if t.strip()] or sorted(
+            {t for _, t, _ in runs}, key=lambda t: (order.index(track_label(t)) if track_label(t) in order else len(order), t))
         path = write_experiment_report(Path(a.out), tracks, runs, 0.0, ["Rebuilt from the study folder's runs."])
     elif a.experiment == "generalize":
         from dirl.learn.generalize import run_generalize
