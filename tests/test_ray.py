@@ -69,9 +69,12 @@ def test_paper_quick_on_ray_writes_the_serial_report_with_the_same_figures(tmp_p
     runs = json.loads((r / "runs.json").read_text())
     assert [(o["status"], o["tries"]) for o in runs] == [("done", 1)] * 3
     # Live progress: each run's start and test drives, and the table in the study folder.
-    # (the last test drive comes after the budget's 600 env steps: a step adds every car that is not resetting)
+    # (the last test drive comes within one step after the budget's 600 env steps: a step adds every
+    # car that is not resetting, at most --quick's num_envs)
+    from dirl.learn.config import QUICK
+
     drives = [int(n) for n in re.findall(r"dirl-speedway seed 0 dirl: test drive at (\d+) env steps", on_ray.stdout)]
-    assert drives and max(drives) >= 600, on_ray.stdout[-3000:]
+    assert drives and 600 <= max(drives) < 600 + QUICK["rl"]["num_envs"], on_ray.stdout[-3000:]
     assert "dirl-speedway seed 0 il: test drive at IL round 1" in on_ray.stdout
     progress = (r / "progress.md").read_text()
     assert "3 done" in progress and f"{max(drives)} env steps" in progress
