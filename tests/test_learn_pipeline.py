@@ -19,7 +19,7 @@ import torch
 
 import dirl
 from dirl.learn.config import RL_ALGOS, TrainConfig, from_dict
-from dirl.learn.evaluate import Starts, from_starts, rollout, start_line_drive
+from dirl.learn.evaluate import ZONE_NAMES, Starts, from_starts, rollout, start_line_drive
 from dirl.learn.nets import ILNet, NetConfig
 from dirl.learn.rl.learner import Learner
 
@@ -196,6 +196,9 @@ def test_the_protocol_drives_the_test_starts_and_laps_from_the_line_and_the_poin
     assert "vs" not in rows["left"] and rows["expert"]["paired_mean"] == pytest.approx(g["test_return"] - b["test_return"])
     assert rows["half"]["headroom_captured"] == pytest.approx(
         (rows["half"]["test_return"] - b["test_return"]) / (g["test_return"] - b["test_return"]))
+    for summary in (g, b):  # the zones' parts of the return add up to it, a failure's penalty included
+        assert sum(summary[f"test_return_{z}"] for z in ZONE_NAMES) == pytest.approx(summary["test_return"])
+    assert b["test_return"] < 0 < g["test_return_straight"]  # the left turn's failures cost more than it earned
     assert headroom_captured(5.0, 3.0, 3.0) != headroom_captured(5.0, 3.0, 3.0)  # NaN: no gap to capture
     assert headroom_captured(4.0, 2.0, 6.0) == 0.5
 
@@ -225,7 +228,7 @@ def test_a_lap_stops_a_car_at_its_horizon_and_the_figures_are_the_drives():
 
 
 def test_the_reference_driver_holds_eq7s_curve_speed():
-    from dirl.learn.yardstick import eq7_driver_actions, plan_with_steering, target_speed
+    from dirl.learn.yardstick import eq7_driver_actions, expert, plan_with_steering, target_speed
 
     assert target_speed(5.0) == 50.0 and target_speed(50.0) == pytest.approx(3.6 * np.sqrt((50 / 3.6) ** 2 + 640))
     d = rollout("dirl-speedway", plan_with_steering(), Starts.random(2, 0), steps=2000, laps=None, horizons=(2000,),
@@ -233,6 +236,13 @@ def test_the_reference_driver_holds_eq7s_curve_speed():
     traj = np.concatenate(d.trajectories)
     v, d1 = traj[:, 2], traj[:, 4]
     assert not d.failed.any() and abs(v[d1 <= 10].mean() - 50.0) < 8.0 and v[d1 > 50].mean() > 90.0
+    fast = rollout("dirl-speedway", expert, Starts.random(2, 0), steps=2000, laps=None, horizons=(2000,), image=False)
+    for i in range(2):  # eq7 pays the plan in the curves what it charges the expert's faster curves
+        plan, own = d.row(i), fast.row(i)
+        assert sum(plan[f"return_{z}"] for z in ZONE_NAMES) == pytest.approx(plan["return"])
+        assert plan["speed_error_curves_kmh"] < 8.0 < own["speed_error_curves_kmh"]
+        assert plan["return_curve"] > own["return_curve"]
+    assert d.zone_returns[:, 0].sum() > 0  # car 0 drives 40 s of one long curve; car 1 reaches a straight
     env = dirl.VecEnv("dirl-speedway", num_envs=2, seed=0, image=False)
     obs, _ = env.reset(seed=0)
     own = eq7_driver_actions(env, obs["sensors"])
@@ -276,6 +286,8 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     assert il["test_returns"] == evaluate_policy(net_policy(il_net), "dirl-speedway", starts=2, seconds=2.0).returns.tolist()
     d, base = ev["dirl-speedway|dirl"], ev[f"dirl-speedway|{baseline}"]
     assert rows["dirl"]["paired_mean"] == pytest.approx(np.mean(np.subtract(d["test_returns"], base["test_returns"])))
+    assert sum(il[f"test_return_{z}"] for z in ZONE_NAMES) == pytest.approx(il["test_return"])
+    assert "## Where the return is earned" in (run / "report.md").read_text()
     # dirl.view drives the run's policies: the IL policy from the start line as its test drive did.
     from dirl import view
 

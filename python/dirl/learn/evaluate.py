@@ -24,7 +24,10 @@ The figures of one car's drive (`Drives.row(i)`):
 - `failure`: "none" or why it failed; `steps`: actions driven;
 - `avg_speed_kmh`: distance over driven time; `mean_abs_trackpos`;
 - `speed_curves_kmh` / `speed_straights_kmh` / `abs_trackpos_curves`: in eq7's curve (d1 <= 10 m)
-  and straight (d1 > 50 m) zones;
+  and straight (d1 > 50 m) zones; `speed_error_curves_kmh`: the mean of abs(speed - alpha) in
+  curves, what eq7's curve term charges (alpha = 50 km/h);
+- `return_straight` / `return_approach` / `return_curve`: the part of `return` earned in each of
+  eq7's zones (by d1 after the action; the three sum to `return`);
 - `start_m`: where it started (distance from the start line).
 """
 from __future__ import annotations
@@ -45,6 +48,8 @@ LONG_HORIZON = 3000
 full-throttle acceleration; 3000 include the curves."""
 #: d1 (m) at or below which a car is in a curve, and above which it is on a straight (eq7's zones).
 CURVE_D1 = dirl.REWARD_PARAMS["d_curve"]
+#: eq7's curve speed (km/h): its curve term is alpha - abs(speed - alpha).
+CURVE_KMH = dirl.REWARD_PARAMS["alpha"]
 STRAIGHT_D1 = dirl.REWARD_PARAMS["d_approach"]
 #: eq7's zones, in the order `eq7_zones` returns them.
 ZONE_NAMES = ("straight", "approach", "curve")
@@ -129,6 +134,8 @@ class Drives:
     start_m: np.ndarray
     control_steps: np.ndarray
     trajectories: list[np.ndarray] = field(default_factory=list)
+    zone_returns: np.ndarray | None = None
+    """(N, 3): each car's return split by eq7's zones, in the order of `ZONE_NAMES`."""
 
     @property
     def failed(self) -> np.ndarray:
@@ -146,20 +153,23 @@ class Drives:
                "start_m": float(self.start_m[i]),
                "mean_abs_trackpos": float(np.mean(np.abs(traj[:, 3]))) if len(traj) else float("nan"),
                **zone_stats(traj)}
+        if self.zone_returns is not None:
+            out.update({f"return_{z}": float(self.zone_returns[i, j]) for j, z in enumerate(ZONE_NAMES)})
         if self.trajectories:
             out["trajectory"] = traj
         return out
 
 
 def zone_stats(traj: np.ndarray) -> dict:
-    """Mean speed (km/h) in curves and on straights and mean |trackPos| in curves, from
-    trajectory rows (x, y, speed km/h, trackPos, d1)."""
+    """Mean speed (km/h) in curves and on straights, mean |trackPos| and mean |speed - alpha| in
+    curves, from trajectory rows (x, y, speed km/h, trackPos, d1)."""
     if len(traj) == 0:
-        return {"speed_curves_kmh": float("nan"), "speed_straights_kmh": float("nan"), "abs_trackpos_curves": float("nan")}
+        return {"speed_curves_kmh": float("nan"), "speed_straights_kmh": float("nan"), "abs_trackpos_curves": float("nan"),
+                "speed_error_curves_kmh": float("nan")}
     v, pos, zones = traj[:, 2], np.abs(traj[:, 3]), eq7_zones(traj[:, 4])
     mean = lambda x, m: float(x[m].mean()) if m.any() else float("nan")  # noqa: E731
     return {"speed_curves_kmh": mean(v, zones["curve"]), "speed_straights_kmh": mean(v, zones["straight"]),
-            "abs_trackpos_curves": mean(pos, zones["curve"])}
+            "abs_trackpos_curves": mean(pos, zones["curve"]), "speed_error_curves_kmh": mean(np.abs(v - CURVE_KMH), zones["curve"])}
 
 
 def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7", steps: int | np.ndarray = 6000,
@@ -196,6 +206,7 @@ def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7
     n_steps, ctrl = np.zeros(n, int), np.zeros(n, int)
     rets = {h: np.zeros(n) for h in horizons}
     total = np.zeros(n)
+    by_zone = np.zeros((n, len(ZONE_NAMES)))
     failure = ["none"] * n
     traj: list[list] = [[] for _ in range(n)] if record else []
     for t in range(1, steps + 1):
@@ -204,6 +215,9 @@ def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7
             on_step(t, obs, env)
         idx = np.flatnonzero(active)
         total[idx] += r[idx]
+        zones = eq7_zones(obs["sensors"][idx, cols[2]])
+        for j, z in enumerate(ZONE_NAMES):
+            by_zone[idx[zones[z]], j] += r[idx[zones[z]]]
         for h in horizons:
             if t <= h:
                 rets[h][idx] += r[idx]
@@ -227,7 +241,7 @@ def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7
         if not active.any():
             break
     return Drives(dist, lap, lap_time, n_steps, failure, rets, total, start_m, ctrl,
-                  [np.array(x, np.float32).reshape(-1, 5) for x in traj])
+                  [np.array(x, np.float32).reshape(-1, 5) for x in traj], by_zone)
 
 
 def start_line_drive(act: Act, track, reward: str = "eq7", steps: int = 6000, action_repeat: int = 1,
@@ -334,7 +348,8 @@ class Evaluation:
                 "paper_return_300": line["return_300"], "start_line_failure": line["failure"],
                 "start_line_distance_m": line["distance_m"], "avg_speed_kmh": line["avg_speed_kmh"],
                 "mean_abs_trackpos": float(np.mean(np.abs(traj[:, 3]))) if len(traj) else float("nan"),
-                **zone_stats(traj)}
+                **zone_stats(traj),
+                **{f"test_return_{z}": float(t.zone_returns[:, j].mean()) for j, z in enumerate(ZONE_NAMES)}}
 
 
 def evaluate_policy(act: Act, track, name: str = "policy", *, action_repeat: int = 1, reward: str = "eq7",

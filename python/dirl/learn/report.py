@@ -278,6 +278,13 @@ def write_report(cfg, run: Path, il_rounds, rl_res, evals, wall: dict, first_lap
            "`paper_return_300`: the paper's own measure, the return over the first 300 actions from the start line; "
            "it is one stretch of one track (a standing start and the first straight), so it is context, not the "
            "verdict.", ""]
+    md += ["## Where the return is earned", "",
+           table(rows, ["track", "policy", "test_return", "test_return_straight", "test_return_approach",
+                        "test_return_curve", "speed_straights_kmh", "speed_curves_kmh", "speed_error_curves_kmh"]), "",
+           "The test return split by eq7's zones (by the distance d1 to the next curve after each action: straight "
+           "d1 > 50 m, approach 10-50 m, curve <= 10 m), the mean speed on the straights and in the curves, and "
+           "`speed_error_curves_kmh`, the mean abs(speed - 50 km/h) in the curves, which eq7's curve term charges "
+           "(its reward there is 50 - abs(speed - 50)).", ""]
     if il_rounds:
         md += ["## IL rounds (DAgger)", "", table(il_rounds, ["round", "beta", "labels", "loss", "eval_selection_return",
                                                                "eval_selection_failures", "eval_distance_m", "eval_laps",
