@@ -238,10 +238,10 @@ def test_the_reference_driver_holds_eq7s_curve_speed():
     assert not d.failed.any() and abs(v[d1 <= 10].mean() - 50.0) < 8.0 and v[d1 > 50].mean() > 90.0
     fast = rollout("dirl-speedway", expert, Starts.random(2, 0), steps=2000, laps=None, horizons=(2000,), image=False)
     for i in range(2):  # eq7 pays the plan in the curves what it charges the expert's faster curves
-        plan, own = d.row(i), fast.row(i)
+        plan, by_expert = d.row(i), fast.row(i)
         assert sum(plan[f"return_{z}"] for z in ZONE_NAMES) == pytest.approx(plan["return"])
-        assert plan["speed_error_curves_kmh"] < 8.0 < own["speed_error_curves_kmh"]
-        assert plan["return_curve"] > own["return_curve"]
+        assert plan["speed_error_curves_kmh"] < 8.0 < by_expert["speed_error_curves_kmh"]
+        assert plan["return_curve"] > by_expert["return_curve"]
     assert d.zone_returns[:, 0].sum() > 0  # car 0 drives 40 s of one long curve; car 1 reaches a straight
     env = dirl.VecEnv("dirl-speedway", num_envs=2, seed=0, image=False)
     obs, _ = env.reset(seed=0)

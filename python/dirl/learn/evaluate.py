@@ -48,9 +48,9 @@ LONG_HORIZON = 3000
 full-throttle acceleration; 3000 include the curves."""
 #: d1 (m) at or below which a car is in a curve, and above which it is on a straight (eq7's zones).
 CURVE_D1 = dirl.REWARD_PARAMS["d_curve"]
+STRAIGHT_D1 = dirl.REWARD_PARAMS["d_approach"]
 #: eq7's curve speed (km/h): its curve term is alpha - abs(speed - alpha).
 CURVE_KMH = dirl.REWARD_PARAMS["alpha"]
-STRAIGHT_D1 = dirl.REWARD_PARAMS["d_approach"]
 #: eq7's zones, in the order `eq7_zones` returns them.
 ZONE_NAMES = ("straight", "approach", "curve")
 
@@ -133,9 +133,9 @@ class Drives:
     total_return: np.ndarray
     start_m: np.ndarray
     control_steps: np.ndarray
-    trajectories: list[np.ndarray] = field(default_factory=list)
-    zone_returns: np.ndarray | None = None
+    zone_returns: np.ndarray
     """(N, 3): each car's return split by eq7's zones, in the order of `ZONE_NAMES`."""
+    trajectories: list[np.ndarray] = field(default_factory=list)
 
     @property
     def failed(self) -> np.ndarray:
@@ -152,9 +152,7 @@ class Drives:
                "return": float(self.total_return[i]), "steps": int(self.steps[i]), "failure": self.failure[i],
                "start_m": float(self.start_m[i]),
                "mean_abs_trackpos": float(np.mean(np.abs(traj[:, 3]))) if len(traj) else float("nan"),
-               **zone_stats(traj)}
-        if self.zone_returns is not None:
-            out.update({f"return_{z}": float(self.zone_returns[i, j]) for j, z in enumerate(ZONE_NAMES)})
+               **zone_stats(traj), **{f"return_{z}": float(self.zone_returns[i, j]) for j, z in enumerate(ZONE_NAMES)}}
         if self.trajectories:
             out["trajectory"] = traj
         return out
@@ -217,7 +215,8 @@ def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7
         total[idx] += r[idx]
         zones = eq7_zones(obs["sensors"][idx, cols[2]])
         for j, z in enumerate(ZONE_NAMES):
-            by_zone[idx[zones[z]], j] += r[idx[zones[z]]]
+            in_zone = idx[zones[z]]
+            by_zone[in_zone, j] += r[in_zone]
         for h in horizons:
             if t <= h:
                 rets[h][idx] += r[idx]
@@ -240,8 +239,8 @@ def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7
         active[caps <= t] = False
         if not active.any():
             break
-    return Drives(dist, lap, lap_time, n_steps, failure, rets, total, start_m, ctrl,
-                  [np.array(x, np.float32).reshape(-1, 5) for x in traj], by_zone)
+    return Drives(dist, lap, lap_time, n_steps, failure, rets, total, start_m, ctrl, by_zone,
+                  [np.array(x, np.float32).reshape(-1, 5) for x in traj])
 
 
 def start_line_drive(act: Act, track, reward: str = "eq7", steps: int = 6000, action_repeat: int = 1,
