@@ -136,20 +136,20 @@ class RLConfig:
     """Cars collecting experience in parallel."""
     batch_size: int = 512
     """Transitions per gradient update."""
-    updates_per_step: float = 0.0625
+    updates_per_step: float = 0.25
     """Gradient updates per environment step: the replay ratio (samples per env step) is
-    batch_size x this, 32 by default (docs/benchmarks.md has the measurements)."""
+    batch_size x this, 128 by default (docs/benchmarks.md has the measurements)."""
     buffer_size: int = 100_000
     """Transitions the replay ring holds."""
     warmup_steps: int = 500
     """Environment steps collected before the first update."""
     critic_warmup: int = 4000
     """Environment steps after warmup_steps in which only the critic learns (0: none)."""
-    gamma: float = 0.99
+    gamma: float = 0.97
+    """Discount per action: a horizon of about 1 / (1 - gamma) actions, 33 (1.3 s at k = 2)."""
     tau: float = 0.08
     """Soft target update rate, per update. With updates_per_step u the targets follow the
-    online nets over about 1 / (tau u) env steps: 200 by default, as the literature's 0.005
-    with one update an env step."""
+    online nets over about 1 / (tau u) env steps: 50 by default."""
     actor_lr: float = 1e-4
     critic_lr: float = 1e-3
     encoder_lr: float = 0.0
@@ -181,9 +181,9 @@ class RLConfig:
     """Units of each of the critic's two hidden layers."""
     il_anchor: float = 1.0
     """dirl: weight of the pull of the actor towards the IL actor, TD3+BC's form (0: plain DDPG)."""
-    il_anchor_dims: Triple = (10.0, 0.1, 0.1)
-    """dirl: relative weights of that pull on steer, throttle and brake (the steering held to
-    IL's, the speed free to change)."""
+    il_anchor_dims: Triple = (1.0, 0.1, 0.1)
+    """dirl: relative weights of that pull on steer, throttle and brake (the steering held
+    10x harder than the speed, which is free to change)."""
     pixel_encoder: Literal["shared", "separate"] = "shared"
     """ddpg: one encoder trained by the critic, read by the actor (DrQ-v2), or one each."""
     amddpg_k: int = 3
