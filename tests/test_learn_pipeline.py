@@ -266,7 +266,7 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     rows = {r["policy"]: r for r in summary["evaluation"]}
     # IL at its 20 ms and at the run's action repeat (2); the baseline is the better of the two.
     baseline = summary["baseline"]["dirl-speedway"]
-    assert set(rows) == {"il", "il@k2", "dirl", "dirl-best", "reference"} and baseline in ("il", "il@k2")
+    assert set(rows) == {"il", "il@k2", "dirl", "dirl-final", "reference"} and baseline in ("il", "il@k2")
     assert summary["rl"]["env_steps"] >= 600 and summary["rl"]["updates"] > 0
     tests = summary["rl"]["tests"]
     assert [t["env_steps"] for t in tests][:1] == [0] and len(tests) >= 3
@@ -286,20 +286,33 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     assert il["test_returns"] == evaluate_policy(net_policy(il_net), "dirl-speedway", starts=2, seconds=2.0).returns.tolist()
     d, base = ev["dirl-speedway|dirl"], ev[f"dirl-speedway|{baseline}"]
     assert rows["dirl"]["paired_mean"] == pytest.approx(np.mean(np.subtract(d["test_returns"], base["test_returns"])))
+    # The run's policy `dirl` is rl/best.pt (the test drive chosen on the selection starts), `dirl-final` latest.pt.
+    from dirl.learn.config import saved_config
+    from dirl.learn.evaluate import selection_score
+    from dirl.learn.pipeline import load_learner
+    from dirl.learn.storage import load_checkpoint
+
+    cfg = saved_config(run)
+    for name, ck in (("dirl", "best.pt"), ("dirl-final", "latest.pt")):
+        act = load_learner(cfg, il_net, run / "rl" / ck).policy()
+        again = evaluate_policy(act, "dirl-speedway", action_repeat=2, starts=2, seconds=2.0).returns.tolist()
+        assert again == ev[f"dirl-speedway|{name}"]["test_returns"], name
+    kept = load_checkpoint(run / "rl" / "best.pt")["test"]
+    assert max(tests, key=selection_score)["selection_return"] == kept["selection_return"]
+    assert "The run's policy `dirl` (rl/best.pt)" in (run / "report.md").read_text()
     assert sum(il[f"test_return_{z}"] for z in ZONE_NAMES) == pytest.approx(il["test_return"])
     assert "## Where the return is earned" in (run / "report.md").read_text()
     # dirl.view drives the run's policies: the IL policy from the start line as its test drive did.
     from dirl import view
 
     view.main(["--run", str(run), "--policy", "il", "--out", str(tmp_path / "view" / "il.gif"), "--steps", "300"])
-    view.main(["--run", str(run), "--policy", "dirl-best", "--out", str(tmp_path / "view" / "best.gif"), "--steps", "40"])
+    view.main(["--run", str(run), "--policy", "dirl", "--out", str(tmp_path / "view" / "best.gif"), "--steps", "40"])
     assert (tmp_path / "view" / "il_map.png").is_file() and (tmp_path / "view" / "best_grid.png").is_file()
     _, path, _, row = view.record("dirl-speedway", 300, 5, (64, 64), act=net_policy(il_net), action_repeat=2)
     assert row["distance_m"] == tests[0]["distance_m"] and len(path) == tests[0]["steps"]
     # The saved config rebuilds the run: the same tree, and a learner with latest.pt's weights.
     from dirl.learn.config import load_file, with_quick
     from dirl.learn.pipeline import load_run
-    from dirl.learn.storage import load_checkpoint
 
     cfg = load_file(run / "config.toml")
     want = with_quick(TrainConfig())
@@ -307,6 +320,13 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     learner, _, _ = load_run(run)
     saved = load_checkpoint(run / "rl" / "latest.pt")["learner"]["module"]
     assert all(torch.equal(v, saved[k]) for k, v in learner.agent.state_dict().items())
+    # A run folder written before the run's policy became best.pt names the option eval.best.
+    old = tmp_path / "older"
+    old.mkdir()
+    text = (run / "config.toml").read_text()
+    assert "final = true" in text
+    (old / "config.toml").write_text(text.replace("final = true", "best = false"))
+    assert saved_config(old).eval.final is False
 
 
 #: A config file over the defaults, as a user writes one: another control rate, one-step
@@ -431,7 +451,7 @@ def test_experiments_paper_quick_writes_every_claim_table_and_figure(tmp_path, s
     rep = json.loads((tmp_path / "experiment.json").read_text())
     policies = {(r["track"], r["policy"]) for r in rep["rows"]}
     for t in ("g-track-1", "dirl-technical", "dirl-spirals"):
-        for a in ("reference driver", "ddpg", "ddpg-features", "amddpg", "dirl", "dirl-no-anchor", "dirl (best.pt)"):
+        for a in ("reference driver", "ddpg", "ddpg-features", "amddpg", "dirl", "dirl-no-anchor", "dirl (final actor)"):
             assert (t, a) in policies, (t, a)
         # IL at 20 ms and at the runs' k = 2, the better of the two the baseline
         assert {(t, "il (baseline)"), (t, "il@k2")} <= policies or {(t, "il"), (t, "il@k2 (baseline)")} <= policies, t

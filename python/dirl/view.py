@@ -4,10 +4,11 @@ expert, or a trained policy of a run folder.
     python -m dirl.view --track g-track-1 --out lap.gif [--grid frames.png] [--overhead map.png]
     python -m dirl.view --track /path/to/track.xml --appearance-seed 7
     python -m dirl.view --track dirl-technical --visual-randomization [STRENGTH]
-    python -m dirl.view --run runs/<run> --policy dirl-best --out dirl.gif
+    python -m dirl.view --run runs/<run> --policy dirl --out dirl.gif
 
-`--run RUN --policy il|dirl|dirl-best` drives a run folder's IL policy (its il.pt, at 20 ms a
-step), its final RL policy (rl/latest.pt) or its best test-drive policy (rl/best.pt), at the
+`--run RUN --policy il|dirl|dirl-final` drives a run folder's IL policy (its il.pt, at 20 ms a
+step), its RL policy (rl/best.pt, the test drive chosen on the selection starts; rl/latest.pt
+in a run without test drives) or the RL actor at the end of training (rl/latest.pt), at the
 run's action repeat, on the run's track unless `--track` names another; `dirl` stands for the
 run's RL algorithm (ddpg, amddpg, ...). This needs the `learn` extra (torch).
 
@@ -53,7 +54,7 @@ def record(track: str, steps: int, every: int, size: int | tuple[int, int], seed
     return frames, drives.trajectories[0][:, :2], dirl.load_track(track), drives.row(0)
 
 
-POLICIES = ("il", "dirl", "dirl-best")
+POLICIES = ("il", "dirl", "dirl-final")
 
 
 def run_policy(run: Path, policy: str):
@@ -70,7 +71,7 @@ def run_policy(run: Path, policy: str):
         if il_net is None:
             raise SystemExit(f"--policy il: {run} has no IL policy ({il_path} is missing)")
         return net_policy(il_net), 1, cfg.run.track, cfg.run.image_size
-    ck = run / "rl" / ("best.pt" if policy == "dirl-best" else "latest.pt")
+    ck = run / "rl" / ("best.pt" if policy == "dirl" and (run / "rl" / "best.pt").is_file() else "latest.pt")
     if not ck.is_file():
         raise SystemExit(f"--policy {policy}: {run} has no {ck.relative_to(run)} (a run of {cfg.run.algo})")
     return load_learner(cfg, il_net, ck).policy(), cfg.rl.action_repeat, cfg.run.track, cfg.run.image_size
@@ -119,7 +120,7 @@ def main(argv: list[str] | None = None) -> None:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--track", default="", help=f"track name or TORCS track file (default: the run's, else {dirl.DEFAULT_TRACK})")
     p.add_argument("--run", default="", help="a run folder of python -m dirl.train: drive its --policy")
-    p.add_argument("--policy", choices=POLICIES, default="dirl", help="with --run: il, dirl (rl/latest.pt) or dirl-best (rl/best.pt)")
+    p.add_argument("--policy", choices=POLICIES, default="dirl", help="with --run: il, dirl (rl/best.pt) or dirl-final (rl/latest.pt)")
     p.add_argument("--appearance-seed", type=int, default=None, metavar="N",
                    help="randomise the colours and light from seed N (default: the fixed look)")
     p.add_argument("--visual-randomization", type=float, nargs="?", const=1.0, default=None, metavar="STRENGTH",

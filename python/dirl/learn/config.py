@@ -231,8 +231,9 @@ class EvalConfig:
     same for every control rate: 1,200 actions at action repeat 1, 300 at 4)."""
     selection_starts: int = 16
     """Test drives during training and DAgger's round tests also drive from this many points
-    of the track (`evaluate.SELECTION_SEED`); best.pt and the DAgger round are chosen on them
-    (fewer failures, then the higher mean return) (0: on the start line's drive alone)."""
+    of the track (`evaluate.SELECTION_SEED`); the run's RL policy (best.pt) and the DAgger
+    round are chosen on them (fewer failures, then the higher mean return) (0: on the start
+    line's drive alone)."""
     starts: int = 32
     """The final evaluation drives each policy from this many test starts (`evaluate.TEST_SEED`,
     the same for every run and never used for a choice), and one lap from the start line and
@@ -247,8 +248,9 @@ class EvalConfig:
     returns averaged over all of them); empty: the training tracks."""
     il: bool = True
     """Also test the IL policy (at its trained control rate and at the run's) as the baseline."""
-    best: bool = True
-    """Also test the RL run's best checkpoint (rl/best.pt) beside its final policy."""
+    final: bool = True
+    """Also test the RL actor at the end of training (rl/latest.pt, `<algo>-final`) beside the
+    run's policy, the test drive chosen on the selection starts (rl/best.pt)."""
 
     def __post_init__(self):
         _check(self.steps >= 1, "eval.steps", "must be at least 1")
@@ -485,7 +487,13 @@ def saved_config(run: Path) -> TrainConfig:
             raise ValueError(f"{run} was written by an earlier dirl (a flat config.json, options since renamed or "
                              "removed): it cannot be resumed; its il/il.pt still serves as --run.il-checkpoint")
         raise ValueError(f"{run}: no config.toml; not a run folder of python -m dirl.train")
-    return load_file(path)
+    d = read_file(path)
+    if "best" in d.get("eval", {}):  # written before the run's policy became best.pt: test both, as then
+        d["eval"]["final"] = d["eval"].pop("best")
+    try:
+        return from_dict(TrainConfig, d)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
 
 
 __all__ = ["flatten", "nest", "merge", "track_list", "track_args", "TrainConfig", "RunConfig", "ILConfig", "RLConfig", "EvalConfig", "QUICK", "load_file", "save_file",

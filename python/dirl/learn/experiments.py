@@ -223,7 +223,7 @@ def compare_runs(runs: dict, tracks: list[str]) -> dict:
                 if sd == seed and t == track and name != "il":
                     ev = load_eval(rs["run_dir"], track)
                     algo = rs["config"]["run"]["algo"]
-                    per[seed][name] = {"final": ev[algo], "best": ev.get(f"{algo}-best"),
+                    per[seed][name] = {"policy": ev[algo], "final": ev.get(f"{algo}-final"),
                                        "first_lap_episodes": first_lap_episodes(rs),
                                        "same_reward": rs["config"]["run"]["reward"] == "eq7"}
         rows = {}
@@ -233,15 +233,15 @@ def compare_runs(runs: dict, tracks: list[str]) -> dict:
             seeds_ = [sd for sd in per if name in per[sd]]
             # Returns of another reward (dirl-eq6) are in its units: no comparison with IL's eq7 returns.
             same = [sd for sd in seeds_ if per[sd][name]["same_reward"]]
-            diffs = [per[sd][name]["final"]["test_returns"] - per[sd]["il"]["test_returns"] for sd in same]
-            heads = [headroom_captured(float(per[sd][name]["final"]["test_return"]), float(per[sd]["il"]["test_return"]),
+            diffs = [per[sd][name]["policy"]["test_returns"] - per[sd]["il"]["test_returns"] for sd in same]
+            heads = [headroom_captured(float(per[sd][name]["policy"]["test_return"]), float(per[sd]["il"]["test_return"]),
                                        float(per[sd]["reference"]["test_return"])) for sd in same if per[sd]["reference"]]
             rows[name] = {"seeds": seeds_, "paired": _pooled(diffs) if diffs else None,
-                          "headroom": heads, "return": [float(per[sd][name]["final"]["test_return"]) for sd in seeds_],
-                          "failures": [int(per[sd][name]["final"]["test_failures"]) for sd in seeds_],
+                          "headroom": heads, "return": [float(per[sd][name]["policy"]["test_return"]) for sd in seeds_],
+                          "failures": [int(per[sd][name]["policy"]["test_failures"]) for sd in seeds_],
                           "il_failures": [int(per[sd]["il"]["test_failures"]) for sd in seeds_],
-                          "line_lap": [bool(per[sd][name]["final"]["start_line_lap"]) for sd in seeds_],
-                          "points": [int(per[sd][name]["final"]["lap_points_lapped"]) for sd in seeds_],
+                          "line_lap": [bool(per[sd][name]["policy"]["start_line_lap"]) for sd in seeds_],
+                          "points": [int(per[sd][name]["policy"]["lap_points_lapped"]) for sd in seeds_],
                           "first_lap_episodes": [per[sd][name]["first_lap_episodes"] for sd in seeds_]}
         out[track] = {"per_seed": per, "rows": rows}
     return out
@@ -284,7 +284,7 @@ def paper_claims(cmp: dict, tracks: list[str]) -> list[dict]:
         done += ok
         parts.append(f"{track_label(t)}: " + ", ".join(f"seed {sd}: line {'yes' if ln else 'no'}, {pts}/4 points"
                                                        for sd, ln, pts in zip(r["seeds"], r["line_lap"], r["points"], strict=True)))
-    claims.append({"claim": "DIRL's final policy laps every track from the start line and from >= 3 of 4 lap points",
+    claims.append({"claim": "DIRL's policy (one checkpoint, chosen on the selection starts) laps every track from the start line and from >= 3 of 4 lap points",
                    "measured": "; ".join(parts) or "n/a", "holds": "yes" if done and all(done) else "no"})
     parts, holds, missing = [], [], set()
     fmt = lambda xs: "never" if all(x is None for x in xs) else ", ".join("-" if x is None else str(x) for x in xs)  # noqa: E731
@@ -329,8 +329,8 @@ def smoothness_claim(cmp: dict, track: str) -> dict:
         return {"claim": "reward (7) drives more carefully in curves than (6)", "measured": "n/a", "holds": "no"}
     out = {}
     for key in ("test_speed_curves_kmh", "test_abs_trackpos_curves"):
-        a = np.concatenate([per[sd]["dirl"]["final"][key] for sd in seeds])
-        b = np.concatenate([per[sd]["dirl-eq6"]["final"][key] for sd in seeds])
+        a = np.concatenate([per[sd]["dirl"]["policy"][key] for sd in seeds])
+        b = np.concatenate([per[sd]["dirl-eq6"]["policy"][key] for sd in seeds])
         ok = np.isfinite(a) & np.isfinite(b)
         out[key] = paired_difference(a[ok], b[ok]) if ok.sum() >= 2 else None
     v, tp = out["test_speed_curves_kmh"], out["test_abs_trackpos_curves"]
@@ -369,7 +369,7 @@ def write_experiment_report(out: Path, tracks: list[str], runs: dict, wall: floa
             for n, r in d.items():
                 if n in ("baseline", "il", "reference", "il_rates"):
                     continue
-                for label, e in ((n, r["final"]), (f"{n} (best.pt)", r["best"])):
+                for label, e in ((n, r["policy"]), (f"{n} (final actor)", r["final"])):
                     if e is None:
                         continue
                     same = r["same_reward"]

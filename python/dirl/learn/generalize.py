@@ -5,7 +5,7 @@ Three disjoint sets of tracks (Debian's torcs-data must be installed: `DIRL_TORC
 scripts/setup.sh`):
 - training (`TRAIN_TRACKS`): the three built-in tracks and nine of torcs-data's;
 - validation (`VALID_TRACKS`): aalborg, ruudskogen, e-track-6, michigan. Every choice of the
-  runs is made on their selection starts: the DAgger round and DIRL's best.pt
+  runs is made on their selection starts: the DAgger round and DIRL's policy, its best.pt
   (`eval.selection_tracks`);
 - test: every other torcs-data track. It is driven once, at the end, by the final
   configuration, and nothing is chosen or tuned on it.
@@ -42,12 +42,12 @@ TRAIN_TRACKS = ("dirl-speedway", "dirl-technical", "dirl-spirals", "g-track-1", 
 VALID_TRACKS = ("aalborg", "ruudskogen", "e-track-6", "michigan")
 SINGLE_TRACK = "g-track-1"
 SETTINGS = {"il": {"num_envs": 12, "labels": 12_000, "max_updates": 2_000, "visual_randomization": 1.0},
-            "eval": {"reference": False, "best": False, "starts": 16}}
+            "eval": {"reference": False, "final": False, "starts": 16}}
 """What the experiment sets over `dirl.train`'s defaults: one IL car per training track and 4x
 the labels and updates of a round (12 tracks instead of one); the IL cars' looks randomised
 (on the validation tracks 28 of 64 drives failed with it, 34 without: docs/history.md); no
-reference-driver search (its headroom is a single-track question); DIRL's final policy only
-(best.pt is kept, not driven on every track) and 16 test starts a track instead of 32 (the
+reference-driver search (its headroom is a single-track question); DIRL's policy (best.pt)
+only, not its final actor too, and 16 test starts a track instead of 32 (the
 time: 112 policy evaluations, 41 tracks for each multi-track policy and 30 for the baseline,
 against a 3-hour budget on 2 CPU cores; docs/benchmarks.md)."""
 QUICK_SETS = (2, 1, 1)
@@ -192,7 +192,7 @@ def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dic
     md = ["# One policy for many tracks", "",
           f"Training tracks ({len(sets['training'])}): {', '.join(sets['training'])}.  ",
           f"Validation tracks ({len(sets['validation'])}): {', '.join(sets['validation'])}: the DAgger rounds were chosen "
-          "on their selection starts (and DIRL's best.pt, kept in its run folder).  ",
+          "on their selection starts, and so was DIRL's policy (its best.pt).  ",
           f"Test tracks ({len(sets['test'])}): {', '.join(sets['test'])}: driven once, by the final configuration; "
           "nothing was chosen or tuned on them.", "",
           f"Multi-track run: IL with DAgger ({multi['il']['dagger_rounds']} rounds of {multi['il']['labels']:,} labels, "

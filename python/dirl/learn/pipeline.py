@@ -9,7 +9,8 @@ network with DAgger, split it, fine-tune with DDPG (DIRL), evaluate, and write a
     config.toml          every option of the run (`--resume` rebuilds the run from it)
     il/                  dataset.npz (images, expert actions, metadata), il.pt, dagger.csv
     rl/                  episodes.csv, updates.csv, latest.pt + replay.bin (and the generation
-                         before them: previous.pt + replay.previous.bin), best.pt, tests.csv
+                         before them: previous.pt + replay.previous.bin), best.pt (the run's
+                         policy: the test drive chosen on the selection starts), tests.csv
     tb/                  TensorBoard scalars
     eval.json, summary.json, report.md, *.png
 
@@ -248,9 +249,12 @@ def run(cfg: TrainConfig, resume: str = "", *, threads: int | None = None, liste
         if interrupted:
             bar.log(f"[dirl] interrupted: checkpoint written; continue with --resume {run_dir}")
             raise SystemExit(130)
-        policies[cfg.run.algo] = (rl_res["learner"].policy(), k)
-        if cfg.eval.best and (run_dir / "rl" / "best.pt").is_file():
-            policies[f"{cfg.run.algo}-best"] = (load_learner(cfg, il_net, run_dir / "rl" / "best.pt", device).policy(), k)
+        # The run's policy is the test drive chosen on the selection starts (rl/best.pt, at most
+        # eval.every env steps before the end); the actor at the end of training is `<algo>-final`.
+        final, best = (rl_res["learner"].policy(), k), run_dir / "rl" / "best.pt"
+        policies[cfg.run.algo] = (load_learner(cfg, il_net, best, device).policy(), k) if best.is_file() else final
+        if cfg.eval.final and best.is_file():
+            policies[f"{cfg.run.algo}-final"] = final
     t2 = time.perf_counter()
     evals = evaluate_stage(cfg, policies, bar)
     main = cfg.run.algo if cfg.run.algo in policies else next(iter(policies))

@@ -273,7 +273,7 @@ def write_report(cfg, run: Path, il_rounds, rl_res, evals, wall: dict, first_lap
            f"with a bootstrap 95% CI; `headroom`: (R - R_baseline) / (R_reference - R_baseline), the reference driver "
            f"being the best of a fixed family of hand-written drivers searched on the selection starts "
            f"(`dirl.learn.yardstick`). `laps`: a lap from the start line, and from the 4 lap points (1/8, 3/8, 5/8, "
-           f"7/8 of the lap). Checkpoints (best.pt) and DAgger rounds were chosen on another set of starts "
+           f"7/8 of the lap). The RL policy (the test drive kept in best.pt) and DAgger rounds were chosen on another set of starts "
            f"(`evaluate.SELECTION_SEED`); nothing was chosen or tuned on the test starts.", "",
            "`paper_return_300`: the paper's own measure, the return over the first 300 actions from the start line; "
            "it is one stretch of one track (a standing start and the first straight), so it is context, not the "
@@ -292,14 +292,19 @@ def write_report(cfg, run: Path, il_rounds, rl_res, evals, wall: dict, first_lap
                "The round kept is the one with the fewest failures from the selection starts, then the higher mean "
                "return over them (`evaluate.selection_score`).", ""]
     if rl_res:
+        from dirl.learn.evaluate import selection_score
+
         fl = first_lap_test(rl_res["evals"])
+        sel = max(rl_res["evals"], key=selection_score, default=None)  # the test drive best.pt keeps
         md += [f"RL: {rl_res['env_steps']} env steps, {len(rl_res['episodes'])} episodes, {rl_res['num_updates']} updates, "
                f"{rl_res['env_steps_per_s']:.0f} env steps/s including learning (test drives excluded, "
                f"{rl_res['eval_s']:.0f} s). First completed lap of a greedy test drive from the start line: "
                + (f"after {fl['episodes']} training episodes ({fl['env_steps']} env steps)." if fl else "none."), "",
                "## Greedy test drives during training", "",
-               f"From the start line and from {cfg.eval.selection_starts} selection starts; `{algo}-best` (rl/best.pt) is "
-               "the test with the fewest selection failures, then the highest selection return.", "",
+               f"From the start line and from {cfg.eval.selection_starts} selection starts. The run's policy `{algo}` "
+               "(rl/best.pt) is the test with the fewest selection failures, then the highest selection return"
+               + (f": the one after {sel['env_steps']} env steps" if sel else "")
+               + f"; `{algo}-final` is the actor at the end of training.", "",
                table(rl_res["evals"], ["env_steps", "episodes", "selection_return", "selection_failures", "distance_m",
                                        "laps", "lap_time_s", "return_300", "failure"]), ""]
     if clip is not None:
