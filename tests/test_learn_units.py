@@ -617,3 +617,31 @@ def test_the_experiments_verdicts_on_made_up_results():
     assert claims(row(), base=False)[2] == "yes against amddpg; ddpg not run"
     assert claims(row(), base=False, amddpg=(3,))[2] == "no"
     assert claims(row(), base=False, amddpg=False)[2] == "not measured"
+
+
+def test_the_paper_comparison_reads_each_runs_policy_in_new_and_older_run_folders(tmp_path):
+    """compare_runs pools the run's policy (best.pt): named `dirl` beside `dirl-final` today,
+    `dirl-best` beside `dirl` (the final actor) in run folders written before."""
+    import json
+
+    from dirl.learn.experiments import compare_runs
+
+    def ev(returns, fails=0):
+        return {"test_returns": list(returns), "test_return": float(np.mean(returns)), "test_failures": fails,
+                "start_line_lap": True, "lap_points_lapped": 4}
+
+    def folder(name, evals):
+        d = tmp_path / name
+        d.mkdir()
+        (d / "eval.json").write_text(json.dumps({f"t|{k}": v for k, v in evals.items()}))
+        return str(d)
+
+    base = {"il": ev([10.0, 20.0]), "reference": ev([40.0, 50.0])}
+    il = {"run_dir": folder("il", base), "baseline": {"t": "il"}, "config": {"run": {"algo": "dagger", "reward": "eq7"}}}
+    for name, evals in (("new", {"dirl": ev([20.0, 30.0]), "dirl-final": ev([0.0, 10.0], 2)}),
+                        ("older", {"dirl-best": ev([20.0, 30.0]), "dirl": ev([0.0, 10.0], 2)})):
+        rl = {"run_dir": folder(name, evals), "config": {"run": {"algo": "dirl", "reward": "eq7"}}, "rl": {}}
+        out = compare_runs({(0, "t", "il"): il, (0, "t", "dirl"): rl}, ["t"])["t"]
+        row = out["rows"]["dirl"]
+        assert row["return"] == [25.0] and row["failures"] == [0] and row["paired"]["mean"] == pytest.approx(10.0), name
+        assert out["per_seed"][0]["dirl"]["final"]["test_failures"] == 2, name

@@ -223,7 +223,10 @@ def compare_runs(runs: dict, tracks: list[str]) -> dict:
                 if sd == seed and t == track and name != "il":
                     ev = load_eval(rs["run_dir"], track)
                     algo = rs["config"]["run"]["algo"]
-                    per[seed][name] = {"policy": ev[algo], "final": ev.get(f"{algo}-final"),
+                    # A run folder written before best.pt became the run's policy: `algo` is its final actor.
+                    old = f"{algo}-best" in ev
+                    per[seed][name] = {"policy": ev[f"{algo}-best"] if old else ev[algo],
+                                       "final": ev[algo] if old else ev.get(f"{algo}-final"),
                                        "first_lap_episodes": first_lap_episodes(rs),
                                        "same_reward": rs["config"]["run"]["reward"] == "eq7"}
         rows = {}
