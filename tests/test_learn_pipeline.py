@@ -371,6 +371,18 @@ def test_bad_options_and_old_run_folders_are_refused_with_a_reason(tmp_path):
     (old / "config.json").write_text('{"algo": "dirl", "steps": 100}')
     r = run_cli(["dirl.train", "--resume", str(old)])
     assert r.returncode != 0 and "earlier dirl" in r.stderr and "cannot be resumed" in r.stderr
+    # An option's old name is read only from a run folder's saved config, not from a user's file;
+    # a run folder's config that does not parse is refused naming the file.
+    from dirl.learn.config import load_file, saved_config
+
+    cfg.write_text('[eval]\nbest = false\n')
+    with pytest.raises(ValueError, match="eval.best"):
+        load_file(cfg)
+    broken = tmp_path / "broken_run"
+    broken.mkdir()
+    (broken / "config.toml").write_text("[eval\n")
+    with pytest.raises(ValueError, match="config.toml"):
+        saved_config(broken)
 
 
 def test_resume_after_sigkill_restores_the_checkpointed_state_and_continues(tmp_path):

@@ -423,10 +423,20 @@ def read_file(path: str | Path) -> dict:
     return d
 
 
-def load_file(path: str | Path, base: TrainConfig | None = None) -> TrainConfig:
-    """A TrainConfig from a file, over `base` (default: the defaults)."""
+#: Options renamed since run folders were written: (section, old key) -> new key. A run folder's
+#: saved config is read with them (`saved_config`); a config file a user writes is not.
+RENAMED = {("eval", "best"): "final"}  # best.pt became the run's policy; the other one tested beside it
+
+
+def load_file(path: str | Path, base: TrainConfig | None = None, *, renamed: bool = False) -> TrainConfig:
+    """A TrainConfig from a file, over `base` (default: the defaults); with `renamed`, the old
+    names of `RENAMED` are read as the new ones."""
     try:
-        return from_dict(TrainConfig, read_file(path), base)
+        d = read_file(path)
+        for (section, old), new in RENAMED.items() if renamed else ():
+            if isinstance(d.get(section), dict) and old in d[section]:
+                d[section][new] = d[section].pop(old)
+        return from_dict(TrainConfig, d, base)
     except (ValueError, tomllib.TOMLDecodeError) as e:
         raise ValueError(f"{path}: {e}") from None
 
@@ -487,13 +497,7 @@ def saved_config(run: Path) -> TrainConfig:
             raise ValueError(f"{run} was written by an earlier dirl (a flat config.json, options since renamed or "
                              "removed): it cannot be resumed; its il/il.pt still serves as --run.il-checkpoint")
         raise ValueError(f"{run}: no config.toml; not a run folder of python -m dirl.train")
-    d = read_file(path)
-    if "best" in d.get("eval", {}):  # written before the run's policy became best.pt: test both, as then
-        d["eval"]["final"] = d["eval"].pop("best")
-    try:
-        return from_dict(TrainConfig, d)
-    except ValueError as e:
-        raise ValueError(f"{path}: {e}") from None
+    return load_file(path, renamed=True)
 
 
 __all__ = ["flatten", "nest", "merge", "track_list", "track_args", "TrainConfig", "RunConfig", "ILConfig", "RLConfig", "EvalConfig", "QUICK", "load_file", "save_file",
