@@ -41,15 +41,17 @@ TRAIN_TRACKS = ("dirl-speedway", "dirl-technical", "dirl-spirals", "g-track-1", 
                 "a-speedway", "alpine-2", "e-track-3", "forza", "wheel-1")
 VALID_TRACKS = ("aalborg", "ruudskogen", "e-track-6", "michigan")
 SINGLE_TRACK = "g-track-1"
-SETTINGS = {"il": {"num_envs": 12, "labels": 12_000, "max_updates": 2_000, "visual_randomization": 1.0},
+SETTINGS = {"il": {"num_envs": 12, "labels": 48_000, "max_updates": 2_000, "visual_randomization": 1.0},
             "eval": {"reference": False, "final": False, "starts": 16}}
-"""What the experiment sets over `dirl.train`'s defaults: one IL car per training track and 4x
-the labels and updates of a round (12 tracks instead of one); the IL cars' looks randomised
-(on the validation tracks 28 of 64 drives failed with it, 34 without: docs/history.md); no
-reference-driver search (its headroom is a single-track question); DIRL's policy (best.pt)
-only, not its final actor too, and 16 test starts a track instead of 32 (the
-time: 112 policy evaluations, 41 tracks for each multi-track policy and 30 for the baseline,
-against a 3-hour budget on 2 CPU cores; docs/benchmarks.md)."""
+"""What the experiment sets over `dirl.train`'s defaults: one IL car per training track, 16x
+the labels and 4x the updates of a round (12 tracks instead of one; on the validation tracks'
+evaluation starts 4x the labels of 12,000 failed from 17 of 64 against 20, +13,090 [+8,270,
++18,074] paired, and four cars a track instead of one from 28: docs/history.md); the IL cars'
+looks randomised (28 of 64 selection drives failed with it, 34 without); no reference-driver
+search (its headroom is a single-track question); DIRL's policy (best.pt) only, not its final
+actor too, and 16 test starts a track instead of 32 (the time: 112 policy evaluations, 41
+tracks for each multi-track policy and 30 for the baseline, against a 3-hour budget on 2 CPU
+cores; docs/benchmarks.md)."""
 QUICK_SETS = (2, 1, 1)
 """`--quick`: the first 2 training tracks, 1 validation and 1 test track, on `--quick` budgets."""
 POLICIES = (("single-track", "il", "IL, g-track-1 only"), ("multi-track", "il", "IL, multi-track"),
