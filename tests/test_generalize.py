@@ -75,7 +75,7 @@ def test_the_rl_collector_drives_every_training_track():
 
 
 def test_the_selection_test_over_several_tracks_sums_failures_and_averages_returns():
-    kw = dict(starts=3, seconds=4.0, line_steps=300)
+    kw = dict(starts=3, seconds=4.0, line_seconds=6.0)
     each = [training_test(hold_axis, t, **kw) for t in ("dirl-technical", "dirl-spirals")]
     both = training_test(hold_axis, ["dirl-technical", "dirl-spirals"], **kw)
     assert both["selection_failures"] == sum(e["selection_failures"] for e in each)
@@ -90,7 +90,7 @@ def test_dagger_labels_every_training_track(tmp_path):
 
     cfg = from_dict(TrainConfig, {"run": {"algo": "il", "tracks": ["dirl-spirals"], "progress": False},
                                   "il": {"num_envs": 2, "labels": 64, "epochs": 1, "max_updates": 2},
-                                  "eval": {"selection_starts": 1, "seconds": 1.0, "steps": 50}})
+                                  "eval": {"selection_starts": 1, "seconds": 1.0, "lap_seconds": 1.0}})
     res = run_dagger(cfg, tmp_path, rounds=0)
     assert len(res["actions"]) == 64
     _, meta = load_dataset(tmp_path / "dataset.npz")
@@ -127,7 +127,7 @@ def test_generalize_quick_writes_its_report_and_reuses_finished_runs(tmp_path):
         assert label in md
         assert sorted(r["track"] for r in report["rows"] if r["label"] == label) == sorted(tracks)
     baseline = "IL, g-track-1 only"  # evaluated on g-track-1 (not in the quick sets), validation and test tracks
-    assert baseline in md
+    assert baseline in md and "60 s more, at most 12 s)" in md  # the lap drives' limit, --quick's
     assert sorted(r["track"] for r in report["rows"] if r["label"] == baseline) == sorted(sets["validation"] + sets["test"])
     assert (out / "test_tracks_map.png").stat().st_size > 10_000
     multi = json.loads((out / "runs" / "multi-track" / "summary.json").read_text())

@@ -203,6 +203,20 @@ def test_the_protocol_drives_the_test_starts_and_laps_from_the_line_and_the_poin
     assert headroom_captured(4.0, 2.0, 6.0) == 0.5
 
 
+def test_the_lap_drives_limit_is_simulated_time_at_every_control_rate():
+    """Cut at 10 s, the expert's lap drives stop after 500 actions at k = 1 and 125 at k = 4,
+    having driven about as far, without a lap; the 24 s drives from the test starts likewise."""
+    from dirl.learn.evaluate import evaluate_policy
+    from dirl.learn.yardstick import expert
+
+    one, four = (evaluate_policy(expert, "dirl-speedway", action_repeat=k, starts=2, image=False, lap_seconds=10.0)
+                 for k in (1, 4))
+    assert one.laps.steps.tolist() == [500] * 5 and four.laps.steps.tolist() == [125] * 5
+    assert not one.laps.laps.any() and not four.laps.laps.any()
+    np.testing.assert_allclose(four.laps.distance_m, one.laps.distance_m, rtol=0.1)
+    assert one.horizon == 4 * four.horizon == 1200
+
+
 def test_the_reference_search_ranks_its_family_on_the_selection_starts():
     from dirl.learn.yardstick import candidates, search_reference
 
@@ -276,7 +290,7 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     from dirl.learn.split import load_il_checkpoint
 
     il_net, _ = load_il_checkpoint(run / "il" / "il.pt")
-    again = training_test(net_policy(il_net), "dirl-speedway", action_repeat=2, starts=2, seconds=2.0, line_steps=300)
+    again = training_test(net_policy(il_net), "dirl-speedway", action_repeat=2, starts=2, seconds=2.0, line_seconds=12.0)
     for k in ("distance_m", "return_300", "steps", "failure", "selection_return", "selection_failures"):
         assert tests[0][k] == again[k], k
     # The final evaluation: every policy from the same test starts; the figures are the drives'.
@@ -327,6 +341,10 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     assert "final = true" in text
     (old / "config.toml").write_text(text.replace("final = true", "best = false"))
     assert saved_config(old).eval.final is False
+    # One written before the lap drives' limit became seconds gives it in actions at the RL rate.
+    assert "lap_seconds = 12.0" in text and cfg.rl.action_repeat == 2
+    (old / "config.toml").write_text(text.replace("lap_seconds = 12.0", "steps = 6000"))
+    assert saved_config(old).eval.lap_seconds == pytest.approx(240.0)
 
 
 #: A config file over the defaults, as a user writes one: another control rate, one-step

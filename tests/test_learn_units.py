@@ -375,7 +375,7 @@ def test_dagger_rounds_accumulate_and_the_kept_net_is_the_round_the_rule_picks(t
     from dirl.learn.dagger import run_dagger
     from dirl.learn.evaluate import selection_score, training_test
 
-    cfg = from_dict(TrainConfig, {"run": {"image_size": [32, 32]}, "eval": {"steps": 60, "selection_starts": 3, "seconds": 1.0},
+    cfg = from_dict(TrainConfig, {"run": {"image_size": [32, 32]}, "eval": {"lap_seconds": 1.2, "selection_starts": 3, "seconds": 1.0},
                                   "il": {"labels": 24, "dagger_rounds": 2, "epochs": 1, "num_envs": 2}})
     res = run_dagger(cfg, tmp_path)
     rows = res["rounds"]
@@ -386,7 +386,7 @@ def test_dagger_rounds_accumulate_and_the_kept_net_is_the_round_the_rule_picks(t
     assert [r["selected"] for r in rows].count(True) == 1
     from dirl.learn.evaluate import net_policy
 
-    again = training_test(net_policy(res["net"]), "dirl-speedway", starts=3, seconds=1.0, line_steps=60, image_size=(32, 32))
+    again = training_test(net_policy(res["net"]), "dirl-speedway", starts=3, seconds=1.0, line_seconds=1.2, image_size=(32, 32))
     kept = rows[res["selected_round"]]
     assert again["distance_m"] == kept["eval_distance_m"] and again["selection_return"] == kept["eval_selection_return"]
     assert (tmp_path / "il.pt").is_file() and (tmp_path / "dataset.npz").is_file()

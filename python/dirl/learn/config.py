@@ -222,8 +222,10 @@ class RLConfig:
 class EvalConfig:
     """Test drives during training and the final evaluation (docs/learning.md, "Evaluation")."""
 
-    steps: int = 6000
-    """Longest drive from the start line or a lap point (actions)."""
+    lap_seconds: float = 480.0
+    """Longest drive from the start line or a lap point, in simulated seconds, the same at every
+    control rate (24,000 actions at action repeat 1, 6,000 at 4); a lap drive also stops after
+    one second per 8 m of track and 60 s more."""
     every: int = 10_000
     """A greedy test drive every this many RL env steps, and one before learning (0: none)."""
     seconds: float = 24.0
@@ -253,7 +255,7 @@ class EvalConfig:
     run's policy, the test drive chosen on the selection starts (rl/best.pt)."""
 
     def __post_init__(self):
-        _check(self.steps >= 1, "eval.steps", "must be at least 1")
+        _check(_finite(self.lap_seconds) and self.lap_seconds > 0, "eval.lap_seconds", f"must be > 0, got {self.lap_seconds}")
         _check(self.every >= 0 and self.selection_starts >= 0, "eval.every/selection_starts", "must be >= 0")
         _check(self.starts >= 2, "eval.starts", f"must be at least 2 (a paired comparison), got {self.starts}")
         _check(_finite(self.seconds) and self.seconds > 0, "eval.seconds", f"must be > 0, got {self.seconds}")
@@ -303,7 +305,7 @@ QUICK = {"il": {"labels": 256, "dagger_rounds": 1, "epochs": 2},
          "rl": {"steps": 600, "critic_warmup": 100, "warmup_steps": 100, "buffer_size": 5000, "max_episode_steps": 100,
                 "batch_size": 64,
                 "num_envs": 4},
-         "eval": {"steps": 300, "every": 300, "starts": 2, "selection_starts": 2, "seconds": 2.0}}
+         "eval": {"lap_seconds": 12.0, "every": 300, "starts": 2, "selection_starts": 2, "seconds": 2.0}}
 """`--quick`: the same code on tiny budgets (smoke tests; a run takes about a minute)."""
 
 
@@ -423,9 +425,19 @@ def read_file(path: str | Path) -> dict:
     return d
 
 
-#: Options renamed since run folders were written: (section, old key) -> new key. A run folder's
-#: saved config is read with them (`saved_config`); a config file a user writes is not.
-RENAMED = {("eval", "best"): "final"}  # best.pt became the run's policy; the other one tested beside it
+def _lap_seconds(steps, d: dict) -> float:
+    """eval.steps, the lap drives' limit in actions at the run's action repeat, in seconds."""
+    from dirl.learn.rl.noise import CONTROL_DT
+
+    rl = d.get("rl") if isinstance(d.get("rl"), dict) else {}
+    return steps * CONTROL_DT * rl.get("action_repeat", RLConfig.action_repeat)
+
+
+#: Options renamed since run folders were written: (section, old key) -> (new key, the new value
+#: from the old one and the whole file, or None: the same). A run folder's saved config is read
+#: with them (`saved_config`); a config file a user writes is not.
+RENAMED = {("eval", "best"): ("final", None),  # best.pt became the run's policy; the other one tested beside it
+           ("eval", "steps"): ("lap_seconds", _lap_seconds)}  # the same time at every control rate
 
 
 def load_file(path: str | Path, base: TrainConfig | None = None, *, renamed: bool = False) -> TrainConfig:
@@ -433,9 +445,10 @@ def load_file(path: str | Path, base: TrainConfig | None = None, *, renamed: boo
     names of `RENAMED` are read as the new ones."""
     try:
         d = read_file(path)
-        for (section, old), new in RENAMED.items() if renamed else ():
+        for (section, old), (new, convert) in RENAMED.items() if renamed else ():
             if isinstance(d.get(section), dict) and old in d[section]:
-                d[section][new] = d[section].pop(old)
+                value = d[section].pop(old)
+                d[section][new] = value if convert is None else convert(value, d)
         return from_dict(TrainConfig, d, base)
     except (ValueError, tomllib.TOMLDecodeError) as e:
         raise ValueError(f"{path}: {e}") from None

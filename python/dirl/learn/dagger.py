@@ -111,7 +111,7 @@ def run_dagger(cfg: TrainConfig, out_dir: Path | None = None, progress: Progress
                        affordances, il.affordances, progress)
         train_s = time.perf_counter() - t0
         ev = training_test(act, cfg.selection_tracks, reward=run.reward, starts=cfg.eval.selection_starts, seconds=cfg.eval.seconds,
-                           line_steps=cfg.eval.steps, image_size=run.image_size)
+                           line_seconds=cfg.eval.lap_seconds, image_size=run.image_size)
         row = {"round": k, "beta": beta, "labels": len(actions), **cstats, "train_s": train_s, "loss": losses[-1],
                **{f"eval_{key}": v for key, v in ev.items() if key != "trajectory"}}
         rows.append(row)

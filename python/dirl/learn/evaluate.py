@@ -112,6 +112,9 @@ LAP_POINTS = (0.125, 0.375, 0.625, 0.875)
 TEST_SECONDS = 24.0
 """Length of the drives from the selection and test starts, in simulated seconds, the same for
 every control rate: 1,200 actions at k = 1, 300 at k = 4 (the paper's 300 steps)."""
+LAP_SECONDS = 480.0
+"""The longest drive from the start line or a lap point, in simulated seconds, the same for
+every control rate (24,000 actions at k = 1, 6,000 at k = 4)."""
 
 
 def actions_in(seconds: float, action_repeat: int) -> int:
@@ -287,10 +290,10 @@ def selection_score(test: dict) -> tuple[int, float]:
 
 
 def training_test(act: Act, tracks, *, reward: str = "eq7", action_repeat: int = 1, starts: int = 16,
-                  seconds: float = TEST_SECONDS, line_steps: int = 6000, image_size=(64, 64)) -> dict:
+                  seconds: float = TEST_SECONDS, line_seconds: float = LAP_SECONDS, image_size=(64, 64)) -> dict:
     """The test drive of a checkpoint or a DAgger round, on one track or on each of several
-    (`tracks`), one batch a track: the start line (driven to a lap, at most `line_steps`
-    actions: the row of `Drives.row`, the paper's test) and `starts` selection starts
+    (`tracks`), one batch a track: the start line (driven to a lap, at most `line_seconds`
+    simulated seconds: the row of `Drives.row`, the paper's test) and `starts` selection starts
     (`SELECTION_SEED`, `seconds` each). Returns the first track's start-line row with, over
     every track, `selection_return` (mean over the starts), `selection_failures` (summed),
     `selection_horizon` (actions) and `line_laps` (tracks lapped from the start line)."""
@@ -301,7 +304,7 @@ def training_test(act: Act, tracks, *, reward: str = "eq7", action_repeat: int =
     rows, sel, failures = [], [], 0
     for track in tracks:
         d = rollout(track, act, Starts(True, starts, SELECTION_SEED if starts else None), reward=reward,
-                    steps=np.array([line_steps] + [h] * starts), action_repeat=action_repeat, laps=1,
+                    steps=np.array([actions_in(line_seconds, action_repeat)] + [h] * starts), action_repeat=action_repeat, laps=1,
                     horizons=(300, h), image_size=image_size, record=False)
         rows.append(d.row(0))
         sel.append(d.returns[h][1:] if starts else d.returns[h][:1])
@@ -354,16 +357,16 @@ class Evaluation:
 def evaluate_policy(act: Act, track, name: str = "policy", *, action_repeat: int = 1, reward: str = "eq7",
                     starts: int = 32, seed: int = TEST_SEED, seconds: float = TEST_SECONDS,
                     lap_points: tuple[float, ...] = LAP_POINTS, image: bool = True, image_size=(64, 64),
-                    expert_speed: float = 1.0, lap_steps: int | None = None) -> Evaluation:
+                    expert_speed: float = 1.0, lap_seconds: float = LAP_SECONDS) -> Evaluation:
     """The evaluation protocol's drives of one policy (docs/learning.md, "Evaluation"): from
     `starts` test starts (`seed`), `seconds` each, recorded; and one lap from the start line
-    and from `lap_points`, each allowed one simulated second per 8 m of track and 60 s more
-    (at most `lap_steps` actions)."""
+    and from `lap_points`, each allowed one simulated second per 8 m of track and 60 s more,
+    at most `lap_seconds` (the same time at every control rate)."""
     h = actions_in(seconds, action_repeat)
     track = track if isinstance(track, dirl.Track) else dirl.load_track(track)  # parsed once for both batches
     kw = dict(reward=reward, action_repeat=action_repeat, image=image, image_size=image_size, expert_speed=expert_speed)
     test = rollout(track, act, Starts.random(starts, seed), steps=h, laps=None, horizons=(h,), **kw)
-    cap = min(actions_in(track.length / 8.0 + 60.0, action_repeat), lap_steps or 1 << 30)
+    cap = actions_in(min(track.length / 8.0 + 60.0, lap_seconds), action_repeat)
     laps = rollout(track, act, Starts(True, points=tuple(lap_points)), steps=cap, laps=1, horizons=(300,),
                    record=False, **kw)
     return Evaluation(name, action_repeat, h, test, laps)

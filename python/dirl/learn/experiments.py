@@ -467,7 +467,7 @@ def il_study_run(job: Job, threads: int | None = None, listener=None) -> dict:
         res = run_dagger(cfg, run, progress=log if listener is None else lambda st, s: (listener(st, s), log(st, s)))
     write_csv(run / "rounds.csv", res["rounds"])
     ev = evaluate_policy(net_policy(res["net"]), cfg.run.track, method, reward=cfg.run.reward, starts=cfg.eval.starts,
-                         seconds=cfg.eval.seconds, image_size=cfg.run.image_size, lap_steps=cfg.eval.steps)
+                         seconds=cfg.eval.seconds, image_size=cfg.run.image_size, lap_seconds=cfg.eval.lap_seconds)
     sm = ev.summary()
     sel = next(r for r in res["rounds"] if r["selected"])
     return {"evaluation": ev, "row": {

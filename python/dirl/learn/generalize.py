@@ -206,7 +206,8 @@ def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dic
           table(shares(rows, sets), ["policy", "training", "validation", "test"]), "",
           table(per_track, ["set", "track", *[lab for _, _, lab in POLICIES]]), "",
           "`laps`: the drive from the start line completed a lap; otherwise how far it got before it failed (or the "
-          "drive's time ran out: one simulated second per 8 m of track and 60 s more).", "",
+          "drive's time ran out: one simulated second per 8 m of track and 60 s more"
+          + (f", at most {multi['eval']['lap_seconds']:g} s)." if "lap_seconds" in multi["eval"] else ")."), "",
           "## Every track, by the evaluation protocol", "",
           table(rows, ["set", "track", "label", "test_return", "vs IL", "failures", "distance_before_failure_m",
                        "laps (line, points)", "line distance (m)", "avg_speed_kmh"]), "",

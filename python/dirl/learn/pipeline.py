@@ -70,7 +70,7 @@ def drive_test(cfg: TrainConfig, policy) -> dict:
     from dirl.learn.evaluate import training_test
 
     return training_test(policy, cfg.selection_tracks, reward=cfg.run.reward, action_repeat=cfg.rl.action_repeat,
-                         starts=cfg.eval.selection_starts, seconds=cfg.eval.seconds, line_steps=cfg.eval.steps,
+                         starts=cfg.eval.selection_starts, seconds=cfg.eval.seconds, line_seconds=cfg.eval.lap_seconds,
                          image_size=cfg.run.image_size)
 
 
@@ -190,7 +190,7 @@ def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar) -> dict:
     out = {}
     for t in cfg.test_tracks:
         kw = dict(reward=cfg.run.reward, starts=cfg.eval.starts, seconds=cfg.eval.seconds, image_size=cfg.run.image_size,
-                  lap_steps=cfg.eval.steps)
+                  lap_seconds=cfg.eval.lap_seconds)
         evals, ref = {}, None
         for name, (act, k) in policies.items():
             bar.log(f"[eval] {name} on {t}")
