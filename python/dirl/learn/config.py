@@ -222,9 +222,9 @@ class RLConfig:
 class EvalConfig:
     """Test drives during training and the final evaluation (docs/learning.md, "Evaluation")."""
 
-    lap_seconds: float = 480.0
+    lap_seconds: float = 1200.0
     """Longest drive from the start line or a lap point, in simulated seconds, the same at every
-    control rate (24,000 actions at action repeat 1, 6,000 at 4); a lap drive also stops after
+    control rate (60,000 actions at action repeat 1, 15,000 at 4); a lap drive also stops after
     one second per 8 m of track and 60 s more."""
     every: int = 10_000
     """A greedy test drive every this many RL env steps, and one before learning (0: none)."""

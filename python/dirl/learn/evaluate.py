@@ -112,9 +112,10 @@ LAP_POINTS = (0.125, 0.375, 0.625, 0.875)
 TEST_SECONDS = 24.0
 """Length of the drives from the selection and test starts, in simulated seconds, the same for
 every control rate: 1,200 actions at k = 1, 300 at k = 4 (the paper's 300 steps)."""
-LAP_SECONDS = 480.0
+LAP_SECONDS = 1200.0
 """The longest drive from the start line or a lap point, in simulated seconds, the same for
-every control rate (24,000 actions at k = 1, 6,000 at k = 4)."""
+every control rate (60,000 actions at k = 1, 15,000 at k = 4): above the allowance of one
+second per 8 m and 60 s on every track up to 9 km, and time for Spring's 22 km at 66 km/h."""
 
 
 def actions_in(seconds: float, action_repeat: int) -> int:
