@@ -44,10 +44,10 @@ SINGLE_TRACK = "g-track-1"
 SETTINGS = {"il": {"num_envs": 12, "labels": 48_000, "max_updates": 2_000, "visual_randomization": 1.0},
             "eval": {"reference": False, "final": False, "starts": 16}}
 """What the experiment sets over `dirl.train`'s defaults: one IL car per training track, 16x
-the labels and 3.3x the updates of a round (12 tracks instead of one; on the validation tracks'
-evaluation starts 4x the labels of 12,000 failed from 17 of 64 against 20, +13,090 [+8,270,
-+18,074] paired, and four cars a track instead of one from 28: docs/history.md); the IL cars'
-looks randomised (28 of 64 selection drives failed with it, 34 without); no reference-driver
+the labels and 3.3x the updates of a round (12 tracks instead of one; from the validation
+tracks' evaluation starts, 48,000 labels a round failed from 17 of 64, 12,000 from 20 (48,000
+gained +13,090 [+8,270, +18,074] paired), four cars a track from 28 and 4,000 updates a round
+from 20: docs/history.md); the IL cars' looks randomised (28 of 64 selection drives failed with it, 34 without); no reference-driver
 search (its headroom is a single-track question); DIRL's policy (best.pt) only, not its final
 actor too, and 16 test starts a track instead of 32 (the time: 112 policy evaluations, 41
 tracks for each multi-track policy and 30 for the baseline, against a 3-hour budget on 2 CPU
