@@ -205,8 +205,10 @@ def test_the_protocol_drives_the_test_starts_and_laps_from_the_line_and_the_poin
 
 def test_the_lap_drives_limit_is_simulated_time_at_every_control_rate():
     """Cut at 10 s, the expert's lap drives stop after 500 actions at k = 1 and 125 at k = 4,
-    having driven about as far, without a lap; the 24 s drives from the test starts likewise."""
-    from dirl.learn.evaluate import evaluate_policy
+    having driven about as far, without a lap, and so does the start line of a training test;
+    the 24 s drives from the test starts likewise. Uncut, a lap drive may last one second per
+    8 m of the track and 60 s more."""
+    from dirl.learn.evaluate import evaluate_policy, lap_actions, training_test
     from dirl.learn.yardstick import expert
 
     one, four = (evaluate_policy(expert, "dirl-speedway", action_repeat=k, starts=2, image=False, lap_seconds=10.0)
@@ -215,6 +217,10 @@ def test_the_lap_drives_limit_is_simulated_time_at_every_control_rate():
     assert not one.laps.laps.any() and not four.laps.laps.any()
     np.testing.assert_allclose(four.laps.distance_m, one.laps.distance_m, rtol=0.1)
     assert one.horizon == 4 * four.horizon == 1200
+    assert [training_test(expert, "dirl-speedway", action_repeat=k, starts=0, line_seconds=10.0)["steps"]
+            for k in (1, 4)] == [500, 125]
+    track = dirl.load_track("dirl-speedway")
+    assert lap_actions(track, 1e9, 2) == round((track.length / 8 + 60) / 0.04)
 
 
 def test_the_reference_search_ranks_its_family_on_the_selection_starts():

@@ -224,8 +224,8 @@ class EvalConfig:
 
     lap_seconds: float = 1200.0
     """Longest drive from the start line or a lap point, in simulated seconds, the same at every
-    control rate (60,000 actions at action repeat 1, 15,000 at 4); a lap drive also stops after
-    one second per 8 m of track and 60 s more."""
+    control rate (60,000 actions at action repeat 1, 15,000 at 4); every such drive also stops
+    after one second per 8 m of track and 60 s more."""
     every: int = 10_000
     """A greedy test drive every this many RL env steps, and one before learning (0: none)."""
     seconds: float = 24.0

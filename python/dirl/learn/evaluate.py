@@ -123,6 +123,12 @@ def actions_in(seconds: float, action_repeat: int) -> int:
     return max(1, round(seconds / (CONTROL_DT * action_repeat)))
 
 
+def lap_actions(track: "dirl.Track", seconds: float, action_repeat: int) -> int:
+    """The actions a lap drive is allowed: one simulated second per 8 m of `track` and 60 s
+    more, at most `seconds` (the same time at every control rate)."""
+    return actions_in(min(track.length / 8.0 + 60.0, seconds), action_repeat)
+
+
 @dataclass
 class Drives:
     """Per-car results of a rollout (arrays of length N) and, when recorded, trajectories:
@@ -293,8 +299,8 @@ def selection_score(test: dict) -> tuple[int, float]:
 def training_test(act: Act, tracks, *, reward: str = "eq7", action_repeat: int = 1, starts: int = 16,
                   seconds: float = TEST_SECONDS, line_seconds: float = LAP_SECONDS, image_size=(64, 64)) -> dict:
     """The test drive of a checkpoint or a DAgger round, on one track or on each of several
-    (`tracks`), one batch a track: the start line (driven to a lap, at most `line_seconds`
-    simulated seconds: the row of `Drives.row`, the paper's test) and `starts` selection starts
+    (`tracks`), one batch a track: the start line (driven to a lap, allowed `lap_actions` with
+    `line_seconds`: the row of `Drives.row`, the paper's test) and `starts` selection starts
     (`SELECTION_SEED`, `seconds` each). Returns the first track's start-line row with, over
     every track, `selection_return` (mean over the starts), `selection_failures` (summed),
     `selection_horizon` (actions) and `line_laps` (tracks lapped from the start line)."""
@@ -304,8 +310,9 @@ def training_test(act: Act, tracks, *, reward: str = "eq7", action_repeat: int =
     h = actions_in(seconds, action_repeat)
     rows, sel, failures = [], [], 0
     for track in tracks:
+        track = track if isinstance(track, dirl.Track) else dirl.load_track(track)
         d = rollout(track, act, Starts(True, starts, SELECTION_SEED if starts else None), reward=reward,
-                    steps=np.array([actions_in(line_seconds, action_repeat)] + [h] * starts), action_repeat=action_repeat, laps=1,
+                    steps=np.array([lap_actions(track, line_seconds, action_repeat)] + [h] * starts), action_repeat=action_repeat, laps=1,
                     horizons=(300, h), image_size=image_size, record=False)
         rows.append(d.row(0))
         sel.append(d.returns[h][1:] if starts else d.returns[h][:1])
@@ -361,15 +368,13 @@ def evaluate_policy(act: Act, track, name: str = "policy", *, action_repeat: int
                     expert_speed: float = 1.0, lap_seconds: float = LAP_SECONDS) -> Evaluation:
     """The evaluation protocol's drives of one policy (docs/learning.md, "Evaluation"): from
     `starts` test starts (`seed`), `seconds` each, recorded; and one lap from the start line
-    and from `lap_points`, each allowed one simulated second per 8 m of track and 60 s more,
-    at most `lap_seconds` (the same time at every control rate)."""
+    and from `lap_points`, each allowed `lap_actions` with `lap_seconds`."""
     h = actions_in(seconds, action_repeat)
     track = track if isinstance(track, dirl.Track) else dirl.load_track(track)  # parsed once for both batches
     kw = dict(reward=reward, action_repeat=action_repeat, image=image, image_size=image_size, expert_speed=expert_speed)
     test = rollout(track, act, Starts.random(starts, seed), steps=h, laps=None, horizons=(h,), **kw)
-    cap = actions_in(min(track.length / 8.0 + 60.0, lap_seconds), action_repeat)
-    laps = rollout(track, act, Starts(True, points=tuple(lap_points)), steps=cap, laps=1, horizons=(300,),
-                   record=False, **kw)
+    laps = rollout(track, act, Starts(True, points=tuple(lap_points)), steps=lap_actions(track, lap_seconds, action_repeat),
+                   laps=1, horizons=(300,), record=False, **kw)
     return Evaluation(name, action_repeat, h, test, laps)
 
 
