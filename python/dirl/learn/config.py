@@ -22,6 +22,8 @@ from pathlib import Path
 from typing import Literal
 
 import dirl
+from dirl.learn.evaluate import LAP_SECONDS, TEST_SECONDS
+from dirl.learn.rl.noise import CONTROL_DT
 
 Algo = Literal["il", "dagger", "ddpg", "ddpg-features", "amddpg", "dirl"]
 RL_ALGOS = ("ddpg", "ddpg-features", "amddpg", "dirl")
@@ -222,13 +224,13 @@ class RLConfig:
 class EvalConfig:
     """Test drives during training and the final evaluation (docs/learning.md, "Evaluation")."""
 
-    lap_seconds: float = 1200.0
+    lap_seconds: float = LAP_SECONDS
     """Longest drive from the start line or a lap point, in simulated seconds, the same at every
     control rate (60,000 actions at action repeat 1, 15,000 at 4); every such drive also stops
     after one second per 8 m of track and 60 s more."""
     every: int = 10_000
     """A greedy test drive every this many RL env steps, and one before learning (0: none)."""
-    seconds: float = 24.0
+    seconds: float = TEST_SECONDS
     """Length of every drive from the selection and test starts, in simulated seconds (the
     same for every control rate: 1,200 actions at action repeat 1, 300 at 4)."""
     selection_starts: int = 16
@@ -427,8 +429,6 @@ def read_file(path: str | Path) -> dict:
 
 def _lap_seconds(steps, d: dict) -> float:
     """eval.steps, the lap drives' limit in actions at the run's action repeat, in seconds."""
-    from dirl.learn.rl.noise import CONTROL_DT
-
     rl = d.get("rl") if isinstance(d.get("rl"), dict) else {}
     return steps * CONTROL_DT * rl.get("action_repeat", RLConfig.action_repeat)
 

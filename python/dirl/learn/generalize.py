@@ -47,11 +47,11 @@ SETTINGS = {"il": {"num_envs": 12, "labels": 48_000, "max_updates": 2_000, "visu
 the labels and 3.3x the updates of a round (12 tracks instead of one; from the validation
 tracks' evaluation starts, 48,000 labels a round failed from 17 of 64, 12,000 from 20 (48,000
 gained +13,090 [+8,270, +18,074] paired), four cars a track from 28 and 4,000 updates a round
-from 20: docs/history.md); the IL cars' looks randomised (28 of 64 selection drives failed with it, 34 without); no reference-driver
-search (its headroom is a single-track question); DIRL's policy (best.pt) only, not its final
-actor too, and 16 test starts a track instead of 32 (the time: 112 policy evaluations, 41
-tracks for each multi-track policy and 30 for the baseline, against a 3-hour budget on 2 CPU
-cores; docs/benchmarks.md)."""
+from 20: docs/history.md); the IL cars' looks randomised (28 of 64 selection drives failed
+with it, 34 without); no reference-driver search (its headroom is a single-track question);
+DIRL's policy (best.pt) only, not its final actor too, and 16 test starts a track instead of
+32 (the time: 112 policy evaluations, 41 tracks for each multi-track policy and 30 for the
+baseline, against a 3-hour budget on 2 CPU cores; docs/benchmarks.md)."""
 QUICK_SETS = (2, 1, 1)
 """`--quick`: the first 2 training tracks, 1 validation and 1 test track, on `--quick` budgets."""
 POLICIES = (("single-track", "il", "IL, g-track-1 only"), ("multi-track", "il", "IL, multi-track"),
