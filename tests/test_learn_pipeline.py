@@ -412,13 +412,21 @@ def test_bad_options_and_old_run_folders_are_refused_with_a_reason(tmp_path):
 def test_resume_after_sigkill_restores_the_checkpointed_state_and_continues(tmp_path):
     args = ["dirl.train", "--quick", "--run.algo", "ddpg-features", "--rl.steps", "3000", "--run.checkpoint-every-s",
             "1", "--run.out", str(tmp_path), "--run.no-progress", "--run.no-threaded", "--eval.every", "1000"]
+    from dirl.learn.storage import CorruptFileError, load_checkpoint
+
     p = subprocess.Popen([sys.executable, "-m", *args], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline, latest = time.time() + 300, None
+    # Killed once there are two generations and the newest was saved after learning began: from
+    # then on every complete generation has updates, however slow the machine.
     while time.time() < deadline and p.poll() is None:
         runs = list(tmp_path.iterdir())
         if runs and (runs[0] / "rl" / "previous.pt").is_file():
-            latest = runs[0] / "rl" / "latest.pt"
-            break
+            try:
+                if load_checkpoint(runs[0] / "rl" / "latest.pt")["updates"] > 0:
+                    latest = runs[0] / "rl" / "latest.pt"
+                    break
+            except (CorruptFileError, OSError):  # being replaced at this moment
+                pass
         time.sleep(0.2)
     p.send_signal(signal.SIGKILL)
     p.wait()
