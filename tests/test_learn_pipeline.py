@@ -223,6 +223,64 @@ def test_the_lap_drives_limit_is_simulated_time_at_every_control_rate():
     assert lap_actions(track, 1e9, 2) == round((track.length / 8 + 60) / 0.04)
 
 
+def test_an_evaluation_kept_in_the_run_folder_is_reused_only_for_the_same_weights_and_settings(tmp_path, monkeypatch):
+    """evaluate_stage keeps each evaluation of a policy with a checkpoint file: saved and loaded
+    back it is the same evaluation, array for array; evaluated again nothing is driven and the
+    rows are the same; new weights or another setting drive again; a damaged file is driven again."""
+    import dirl.learn.evaluate as evaluate
+    from dirl.learn.config import QUICK, merge
+    from dirl.learn.pipeline import evaluate_stage
+    from dirl.learn.progress import Bar
+    from dirl.learn.storage import save_checked
+    from dirl.learn.yardstick import expert
+
+    ev = evaluate.evaluate_policy(expert, "dirl-speedway", "expert", starts=3, seconds=2.0, image=False, lap_seconds=5.0)
+    evaluate.save_evaluation(tmp_path / "one.npz", ev, "k")
+    back = evaluate.load_evaluation(tmp_path / "one.npz", "k")
+    same = lambda a, b: json.dumps(a, default=float) == json.dumps(b, default=float)  # noqa: E731 (NaN == NaN)
+    assert same(back.summary(), ev.summary()) and evaluate.load_evaluation(tmp_path / "one.npz", "other") is None
+    for part in ("test", "laps"):
+        a, b = getattr(ev, part), getattr(back, part)
+        assert a.failure == b.failure and a.returns.keys() == b.returns.keys()
+        assert len(a.trajectories) == len(b.trajectories) == (3 if part == "test" else 0)
+        for x, y in zip(a.trajectories, b.trajectories, strict=True):
+            np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(a.zone_returns, b.zone_returns)
+
+    weights = tmp_path / "policy.pt"
+    save_checked(weights, b"first weights")
+    cfg = from_dict(TrainConfig, merge(QUICK, {"eval": {"reference": False, "starts": 2, "seconds": 2.0,
+                                                        "lap_seconds": 5.0}}))
+    policies, cache, bar = {"expert": (expert, 1), "left": (hard_left, 1)}, tmp_path / "eval", Bar(False)
+    first = evaluate_stage(cfg, policies, bar, cache, {"expert": weights})
+    assert sorted(p.name for p in cache.glob("*.npz")) == [f"{t}__expert.npz" for t in cfg.test_tracks]
+    driven = []
+    real = evaluate.evaluate_policy
+    monkeypatch.setattr(evaluate, "evaluate_policy", lambda act, t, name, **kw: driven.append(name) or real(act, t, name, **kw))
+    again = evaluate_stage(cfg, policies, bar, cache, {"expert": weights})
+    assert driven == ["left"] * len(cfg.test_tracks)  # the policy without a file is driven again
+    assert same([r for t in first for r in first[t]["rows"]], [r for t in again for r in again[t]["rows"]])
+    save_checked(weights, b"new weights")
+    driven.clear()
+    evaluate_stage(cfg, {"expert": (expert, 1)}, bar, cache, {"expert": weights})
+    assert driven == ["expert"] * len(cfg.test_tracks)
+    longer = dataclasses_replace_eval(cfg, seconds=3.0)
+    driven.clear()
+    evaluate_stage(longer, {"expert": (expert, 1)}, bar, cache, {"expert": weights})
+    assert driven == ["expert"] * len(cfg.test_tracks)
+    damaged = cache / f"{cfg.test_tracks[0]}__expert.npz"
+    damaged.write_bytes(damaged.read_bytes()[:-10])
+    driven.clear()
+    evaluate_stage(longer, {"expert": (expert, 1)}, bar, cache, {"expert": weights})
+    assert driven == ["expert"]
+
+
+def dataclasses_replace_eval(cfg, **changes):
+    import dataclasses
+
+    return dataclasses.replace(cfg, eval=dataclasses.replace(cfg.eval, **changes))
+
+
 def test_the_reference_search_ranks_its_family_on_the_selection_starts():
     from dirl.learn.yardstick import candidates, search_reference
 
@@ -287,6 +345,9 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     # IL at its 20 ms and at the run's action repeat (2); the baseline is the better of the two.
     baseline = summary["baseline"]["dirl-speedway"]
     assert set(rows) == {"il", "il@k2", "dirl", "dirl-final", "reference"} and baseline in ("il", "il@k2")
+    # The evaluations of the policies with a checkpoint file are kept for a resumed run.
+    files = sorted(p.name for p in (run / "eval").glob("*.npz"))
+    assert files == ["dirl-speedway__dirl.npz", "dirl-speedway__il.npz", "dirl-speedway__il@k2.npz"]
     assert summary["rl"]["env_steps"] >= 600 and summary["rl"]["updates"] > 0
     tests = summary["rl"]["tests"]
     assert [t["env_steps"] for t in tests][:1] == [0] and len(tests) >= 3

@@ -32,7 +32,7 @@ The figures of one car's drive (`Drives.row(i)`):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Callable
 
 import numpy as np
@@ -376,6 +376,51 @@ def evaluate_policy(act: Act, track, name: str = "policy", *, action_repeat: int
     laps = rollout(track, act, Starts(True, points=tuple(lap_points)), steps=lap_actions(track, lap_seconds, action_repeat),
                    laps=1, horizons=(300,), record=False, **kw)
     return Evaluation(name, action_repeat, h, test, laps)
+
+
+_PER_CAR = tuple(f.name for f in fields(Drives) if f.name not in ("failure", "returns", "trajectories"))
+
+
+def save_evaluation(path, ev: Evaluation, key: str) -> None:
+    """Saves `ev` to one .npz (`storage.save_dataset`: atomic, with a checksum, no pickle),
+    with `key`, a string saying what it was driven with; `load_evaluation` returns it only for
+    the same key."""
+    from dirl.learn.storage import save_dataset
+
+    arrays, meta = {}, {"key": key, "policy": ev.policy, "action_repeat": ev.action_repeat, "horizon": ev.horizon}
+    for part in ("test", "laps"):
+        d = getattr(ev, part)
+        arrays |= {f"{part}.{f}": np.asarray(getattr(d, f)) for f in _PER_CAR}
+        arrays |= {f"{part}.returns.{h}": np.asarray(r) for h, r in d.returns.items()}
+        arrays[f"{part}.lengths"] = np.array([len(t) for t in d.trajectories], np.int64)
+        arrays[f"{part}.trajectories"] = (np.concatenate(d.trajectories) if d.trajectories
+                                          else np.zeros((0, 5), np.float32))
+        meta[f"{part}.failure"], meta[f"{part}.horizons"] = list(d.failure), [int(h) for h in d.returns]
+    save_dataset(path, arrays, meta)
+
+
+def load_evaluation(path, key: str) -> Evaluation | None:
+    """The evaluation `save_evaluation` wrote to `path` with `key`; None when there is none, it
+    was saved with another key or the file is damaged (then it is driven again)."""
+    from pathlib import Path
+
+    from dirl.learn.storage import CorruptFileError, load_dataset
+
+    if not Path(path).is_file():
+        return None
+    try:
+        arrays, meta = load_dataset(path)
+    except (CorruptFileError, OSError):
+        return None
+    if meta.get("key") != key:
+        return None
+    parts = {}
+    for part in ("test", "laps"):
+        ends = np.cumsum(arrays[f"{part}.lengths"])
+        parts[part] = Drives(**{f: arrays[f"{part}.{f}"] for f in _PER_CAR}, failure=list(meta[f"{part}.failure"]),
+                             returns={h: arrays[f"{part}.returns.{h}"] for h in meta[f"{part}.horizons"]},
+                             trajectories=np.split(arrays[f"{part}.trajectories"], ends[:-1]) if len(ends) else [])
+    return Evaluation(meta["policy"], meta["action_repeat"], meta["horizon"], parts["test"], parts["laps"])
 
 
 def headroom_captured(r_policy: float, r_il: float, r_reference: float) -> float:

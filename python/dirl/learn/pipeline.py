@@ -12,6 +12,8 @@ network with DAgger, split it, fine-tune with DDPG (DIRL), evaluate, and write a
                          before them: previous.pt + replay.previous.bin), best.pt (the run's
                          policy: the test drive chosen on the selection starts), tests.csv
     tb/                  TensorBoard scalars
+    eval/                each policy's evaluation on each track (<track>__<policy>.npz), kept
+                         so that a run resumed during its evaluation drives only what is missing
     eval.json, summary.json, report.md, *.png
 
 Options: `--config FILE` (TOML or YAML, the sections and keys of `--help`), `--quick` (tiny
@@ -177,14 +179,21 @@ def load_run(run: Path, checkpoint: Path | None = None):
     return load_learner(cfg, il_net, checkpoint or run / "rl" / "latest.pt"), il_net, cfg
 
 
-def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar) -> dict:
+def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar, cache: Path | None = None,
+                   sources: dict[str, Path] | None = None) -> dict:
     """The evaluation protocol on the training tracks and `eval.tracks`: each policy of
     `policies` (name -> (act, action repeat)) and, with `eval.reference`, the reference driver
     (searched on the selection starts) from the test starts and on the lap drives; then each
     policy's paired difference to the baseline (the better of the IL policy's rates on the
-    test starts) and the headroom it captures. Returns track -> {"evals", "rows", "baseline",
-    "reference"}."""
-    from dirl.learn.evaluate import compare, evaluate_policy
+    test starts) and the headroom it captures. A policy whose weights are a checkpoint file
+    (`sources`: name -> path) has each track's evaluation kept in `cache`
+    (`<track>__<policy>.npz`, with the checkpoint's digest and the settings) and reused from
+    there instead of driven again (a run resumed during its evaluation). Returns track ->
+    {"evals", "rows", "baseline", "reference"}."""
+    import json
+
+    from dirl.learn.evaluate import compare, evaluate_policy, load_evaluation, save_evaluation
+    from dirl.learn.storage import recorded_digest
     from dirl.learn.yardstick import reference_policy, search_reference
 
     out = {}
@@ -193,8 +202,20 @@ def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar) -> dict:
                   lap_seconds=cfg.eval.lap_seconds)
         evals, ref = {}, None
         for name, (act, k) in policies.items():
-            bar.log(f"[eval] {name} on {t}")
-            evals[name] = evaluate_policy(act, t, name, action_repeat=k, **kw)
+            src = (sources or {}).get(name)
+            digest = recorded_digest(Path(src)) if cache and src else None
+            key = json.dumps({"track": str(t), "policy": name, "action_repeat": k, "weights": digest, **kw},
+                             sort_keys=True)
+            path = cache / f"{Path(str(t)).name}__{name}.npz" if digest else None
+            if path and (ev := load_evaluation(path, key)) is not None:
+                bar.log(f"[eval] {name} on {t}: kept in {path}")
+            else:
+                bar.log(f"[eval] {name} on {t}")
+                ev = evaluate_policy(act, t, name, action_repeat=k, **kw)
+                if path:
+                    cache.mkdir(parents=True, exist_ok=True)
+                    save_evaluation(path, ev, key)
+            evals[name] = ev
         if cfg.eval.reference:
             bar.log(f"[eval] reference driver search on {t}")
             ref, _ = search_reference(t, cfg.run.reward, max(cfg.eval.selection_starts, 2), cfg.eval.seconds)
@@ -238,10 +259,13 @@ def run(cfg: TrainConfig, resume: str = "", *, threads: int | None = None, liste
     device = pick_device(cfg.run.device)
     policies, rl_res = {}, None
     k = cfg.rl.action_repeat
+    il_file = Path(cfg.run.il_checkpoint or run_dir / "il" / "il.pt")
+    sources = {}  # policy -> the checkpoint file of its weights
     if il_net is not None and (cfg.eval.il or cfg.run.algo in ("il", "dagger")):
         policies["il"] = (net_policy(il_net.to(device), device), 1)  # the rate of its labels
         if k > 1:
             policies[f"il@k{k}"] = (policies["il"][0], k)
+        sources |= {name: il_file for name in policies}
     if cfg.run.algo in RL_ALGOS:
         t1 = time.perf_counter()
         rl_res, interrupted = rl_stage(cfg, run_dir, il_net, bar)
@@ -253,10 +277,12 @@ def run(cfg: TrainConfig, resume: str = "", *, threads: int | None = None, liste
         # eval.every env steps before the end); the actor at the end of training is `<algo>-final`.
         final, best = (rl_res["learner"].policy(), k), run_dir / "rl" / "best.pt"
         policies[cfg.run.algo] = (load_learner(cfg, il_net, best, device).policy(), k) if best.is_file() else final
+        if best.is_file():
+            sources[cfg.run.algo] = best
         if cfg.eval.final and best.is_file():
             policies[f"{cfg.run.algo}-final"] = final
     t2 = time.perf_counter()
-    evals = evaluate_stage(cfg, policies, bar)
+    evals = evaluate_stage(cfg, policies, bar, run_dir / "eval", sources)
     main = cfg.run.algo if cfg.run.algo in policies else next(iter(policies))
     clip = camera_clip(policies[main][0], cfg.run.track, run_dir / f"camera_{main}.gif", policies[main][1],
                        cfg.run.image_size)

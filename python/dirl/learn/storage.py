@@ -48,7 +48,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Any], None]) -> Path:
     return path
 
 
-def _recorded_digest(path: Path) -> str | None:
+def recorded_digest(path: Path) -> str | None:
     """The SHA-256 saved beside `path` (`<path>.sha256`), or None when there is none."""
     side = Path(str(path) + ".sha256")
     return side.read_text().strip() if side.is_file() else None
@@ -100,7 +100,7 @@ def _looks_complete(ck_path: Path, replay_path: Path) -> bool:
     (the replay file itself is not re-hashed here: that is done when resuming)."""
     try:
         ck = load_checkpoint(ck_path)
-        return _recorded_digest(replay_path) == ck.get("replay_sha256")
+        return recorded_digest(replay_path) == ck.get("replay_sha256")
     except (CorruptFileError, OSError):
         return False
 
@@ -140,7 +140,7 @@ def load_generation(folder: str | os.PathLike, log: Callable[[str], None] = prin
             continue
         want = ck.get("replay_sha256")
         for rb in replays:
-            if _recorded_digest(rb) == want and _sha256(rb) == want:
+            if recorded_digest(rb) == want and _sha256(rb) == want:
                 return ck, rb
         log(f"[dirl] skipping {path}: no replay file with the digest it names (truncated or corrupt)")
     if found_any:
@@ -153,7 +153,7 @@ def verify(path: str | os.PathLike) -> None:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such file")
-    want = _recorded_digest(path)
+    want = recorded_digest(path)
     if want is None:
         raise CorruptFileError(f"{path}: its checksum file {path.name}.sha256 is missing")
     got = _sha256(path)
