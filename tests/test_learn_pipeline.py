@@ -5,6 +5,7 @@ its run folder, resume after SIGKILL (state equal to the checkpoint), Ctrl-C, an
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import os
 import signal
@@ -264,7 +265,7 @@ def test_an_evaluation_kept_in_the_run_folder_is_reused_only_for_the_same_weight
     driven.clear()
     evaluate_stage(cfg, {"expert": (expert, 1)}, bar, cache, {"expert": weights})
     assert driven == ["expert"] * len(cfg.test_tracks)
-    longer = dataclasses_replace_eval(cfg, seconds=3.0)
+    longer = dataclasses.replace(cfg, eval=dataclasses.replace(cfg.eval, seconds=3.0))
     driven.clear()
     evaluate_stage(longer, {"expert": (expert, 1)}, bar, cache, {"expert": weights})
     assert driven == ["expert"] * len(cfg.test_tracks)
@@ -273,12 +274,6 @@ def test_an_evaluation_kept_in_the_run_folder_is_reused_only_for_the_same_weight
     driven.clear()
     evaluate_stage(longer, {"expert": (expert, 1)}, bar, cache, {"expert": weights})
     assert driven == ["expert"]
-
-
-def dataclasses_replace_eval(cfg, **changes):
-    import dataclasses
-
-    return dataclasses.replace(cfg, eval=dataclasses.replace(cfg.eval, **changes))
 
 
 def test_the_reference_search_ranks_its_family_on_the_selection_starts():

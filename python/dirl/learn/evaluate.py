@@ -402,12 +402,8 @@ def save_evaluation(path, ev: Evaluation, key: str) -> None:
 def load_evaluation(path, key: str) -> Evaluation | None:
     """The evaluation `save_evaluation` wrote to `path` with `key`; None when there is none, it
     was saved with another key or the file is damaged (then it is driven again)."""
-    from pathlib import Path
-
     from dirl.learn.storage import CorruptFileError, load_dataset
 
-    if not Path(path).is_file():
-        return None
     try:
         arrays, meta = load_dataset(path)
     except (CorruptFileError, OSError):

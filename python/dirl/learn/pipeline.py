@@ -204,9 +204,9 @@ def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar, cache: Path | Non
         for name, (act, k) in policies.items():
             src = (sources or {}).get(name)
             digest = recorded_digest(Path(src)) if cache and src else None
-            key = json.dumps({"track": str(t), "policy": name, "action_repeat": k, "weights": digest, **kw},
-                             sort_keys=True)
             path = cache / f"{Path(str(t)).name}__{name}.npz" if digest else None
+            key = path and json.dumps({"track": str(t), "policy": name, "action_repeat": k, "weights": digest, **kw},
+                                      sort_keys=True)
             if path and (ev := load_evaluation(path, key)) is not None:
                 bar.log(f"[eval] {name} on {t}: kept in {path}")
             else:
