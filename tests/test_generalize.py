@@ -135,6 +135,7 @@ def test_generalize_quick_writes_its_report_and_reuses_finished_runs(tmp_path):
     assert multi["config"]["eval"]["selection_tracks"] == sets["validation"]
     single = json.loads((out / "runs" / "single-track" / "summary.json").read_text())
     assert single["config"]["run"]["track"] == "g-track-1" and single["config"]["run"]["tracks"] == []
+    assert {r["policy"] for r in single["evaluation"]} == {"il"}  # at its labels' 20 ms only: no RL stage
     again = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr[-3000:]
     assert again.stdout.count("[generalize] reusing") == 2

@@ -50,8 +50,9 @@ gained +13,090 [+8,270, +18,074] paired), four cars a track from 28 and 4,000 up
 from 20: docs/history.md); the IL cars' looks randomised (28 of 64 selection drives failed
 with it, 34 without); no reference-driver search (its headroom is a single-track question);
 DIRL's policy (best.pt) only, not its final actor too, and 16 test starts a track instead of
-32 (the time: 112 policy evaluations, 41 tracks for each multi-track policy and 30 for the
-baseline, against a 3-hour budget on 2 CPU cores; docs/benchmarks.md)."""
+32 (the time: 153 policy evaluations, 41 tracks for each of the multi-track run's three (IL at
+20 ms and at k, DIRL) and 30 for the baseline, against a 3-hour budget on 2 CPU cores;
+docs/benchmarks.md)."""
 QUICK_SETS = (2, 1, 1)
 """`--quick`: the first 2 training tracks, 1 validation and 1 test track, on `--quick` budgets."""
 POLICIES = (("single-track", "il", "IL, g-track-1 only"), ("multi-track", "il", "IL, multi-track"),
@@ -91,6 +92,7 @@ def run_configs(sets: dict[str, list[str]], quick: bool, seed: int, out: Path, p
         "eval": {"tracks": evaluated}}))
     single = from_dict(TrainConfig, merge(SETTINGS, budgets, common, {
         "run": {"algo": "dagger", "track": SINGLE_TRACK}, "il": {"num_envs": il_cars},
+        "rl": {"action_repeat": 1},  # no RL stage: driven at its labels' 20 ms only, as it is reported
         "eval": {"tracks": [t for t in evaluated if t != SINGLE_TRACK]}}))  # its own track, validation, test
     return {"multi-track": multi, "single-track": single}
 
@@ -201,7 +203,9 @@ def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dic
           f"{multi['il']['num_envs']} cars), then DIRL ({multi['rl']['steps']:,} env steps, {multi['rl']['num_envs']} cars), "
           f"seed {multi['run']['seed']}. Single-track baseline: IL with DAgger on {SINGLE_TRACK} alone, the same IL "
           "settings." + (" `--quick` budgets and track subsets: a smoke test, not a result." if quick else ""), "",
-          f"Wall time {wall / 60:.1f} min (" + ", ".join(f"{k} {v / 60:.1f} min" for k, v in timing.items()) + ").", "",
+          f"Wall time of this command {wall / 60:.1f} min; of each run's last process " + ", ".join(
+              f"{k} {v / 60:.1f} min" for k, v in timing.items()) + " (a run that an earlier command finished "
+          "or began counts only the process that finished it).", "",
           "## Laps from the start line", "",
           table(shares(rows, sets), ["policy", "training", "validation", "test"]), "",
           table(per_track, ["set", "track", *[lab for _, _, lab in POLICIES]]), "",
