@@ -199,7 +199,8 @@ def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dic
           "on their selection starts, and so was DIRL's policy (its best.pt).  ",
           f"Test tracks ({len(sets['test'])}): {', '.join(sets['test'])}: driven once, by the final configuration; "
           "nothing was chosen or tuned on them.", "",
-          f"Multi-track run: IL with DAgger ({multi['il']['dagger_rounds']} rounds of {multi['il']['labels']:,} labels, "
+          f"Multi-track run: IL with DAgger (round 0 and {multi['il']['dagger_rounds']} DAgger rounds of "
+          f"{multi['il']['labels']:,} labels each, "
           f"{multi['il']['num_envs']} cars), then DIRL ({multi['rl']['steps']:,} env steps, {multi['rl']['num_envs']} cars), "
           f"seed {multi['run']['seed']}. Single-track baseline: IL with DAgger on {SINGLE_TRACK} alone, the same IL "
           "settings." + (" `--quick` budgets and track subsets: a smoke test, not a result." if quick else ""), "",
