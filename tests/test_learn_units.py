@@ -17,6 +17,7 @@ import torch
 import dirl
 from dirl.learn.config import TrainConfig, from_dict
 from dirl.learn.nets import (
+    ELU,
     ActionNet,
     Critic,
     Ensemble,
@@ -64,6 +65,32 @@ def test_bad_image_shapes_raise():
         ILNet()(torch.zeros(2, 64, 64, 3, dtype=torch.uint8))
     with pytest.raises(ValueError, match="too small"):
         PerceptionNet(NetConfig(image_size=(16, 16)))
+
+
+def test_dirls_elu_is_torchs_elu_in_value_gradient_and_under_vmap():
+    """nets.ELU computes nn.ELU's function by another formula (for speed on the CPU): the same
+    values within float rounding, the same gradient, the same IL net's actions, and it batches
+    under torch.vmap (an ensemble's members)."""
+    x = torch.cat([torch.linspace(-30, 30, 20001), torch.tensor([0.0, -0.0, 1e-30, -1e-30, 88.0, -88.0])])
+    torch.testing.assert_close(ELU()(x), torch.nn.functional.elu(x), rtol=0, atol=1e-7)
+    assert torch.equal(ELU()(x[x >= 0]), x[x >= 0])  # exactly x where x >= 0
+    a, b = x.clone().requires_grad_(), x.clone().requires_grad_()
+    ELU()(a).sum().backward()
+    torch.nn.functional.elu(b).sum().backward()
+    torch.testing.assert_close(a.grad, b.grad, rtol=0, atol=1e-7)
+    assert torch.autograd.gradcheck(ELU(), (torch.randn(40, dtype=torch.float64, requires_grad=True),))
+    xs = torch.randn(3, 5, 7)
+    torch.testing.assert_close(torch.vmap(ELU())(xs), torch.nn.functional.elu(xs), rtol=0, atol=1e-7)
+    torch.manual_seed(0)
+    net = ILNet().eval()
+    theirs = copy.deepcopy(net)
+    for m in theirs.modules():
+        for name, child in m.named_children():
+            if isinstance(child, ELU):
+                setattr(m, name, torch.nn.ELU())
+    img = torch.randint(0, 256, (8, 3, 64, 64), dtype=torch.uint8)
+    with torch.no_grad():
+        torch.testing.assert_close(net(img), theirs(img), rtol=0, atol=1e-5)
 
 
 def test_perception_net_gives_the_same_features_whatever_the_memory_layout():

@@ -52,6 +52,41 @@ def _conv_out(n: int, k: int, s: int, p: int = 0) -> int:
     return (n + 2 * p - k) // s + 1
 
 
+class _ELUFunction(torch.autograd.Function):
+    """ELU (alpha 1): max(exp(min(x, 0)) - 1, x), the backward PyTorch's own (from the output)."""
+
+    generate_vmap_rule = True
+
+    @staticmethod
+    def forward(x: torch.Tensor) -> torch.Tensor:
+        return torch.maximum(x.clamp_max(0).exp_().sub_(1), x)
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        ctx.save_for_backward(output)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (y,) = ctx.saved_tensors
+        return torch.ops.aten.elu_backward(grad, 1.0, 1.0, 1.0, True, y)
+
+
+class ELU(nn.Module):
+    """`nn.ELU()`'s function (alpha 1) for the perception network, 3-4x faster on the CPU: PyTorch's
+    CPU kernel evaluates expm1, which measured 8x slower than its exp (PyTorch 2.16, AVX-512,
+    an AMD EPYC). Here ELU(x) = max(exp(min(x, 0)) - 1, x), within 6e-8 of nn.ELU (x >= 0: x
+    exactly; x < 0: exp(x) - 1, which is above x). On a GPU it is nn.ELU's kernel. The IL net's
+    forward pass of 16-32 images is 1.3-1.5x faster with it, a gradient step 1.2-1.3x, one
+    policy's evaluation 1.4x (`benches/python/bench_nets.py`, docs/benchmarks.md)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.device.type != "cpu":
+            return nn.functional.elu(x)
+        if x.requires_grad and torch.is_grad_enabled():
+            return _ELUFunction.apply(x)
+        return _ELUFunction.forward(x)  # no graph to record: without the Function's call overhead
+
+
 class PerceptionNet(nn.Module):
     """Five convolutions and the first two fully connected layers of the IL net."""
 
@@ -59,11 +94,11 @@ class PerceptionNet(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.convs = nn.Sequential(
-            nn.Conv2d(3, 24, 5, stride=2), nn.ELU(),
-            nn.Conv2d(24, 36, 5, stride=2), nn.ELU(),
-            nn.Conv2d(36, 48, 5, stride=2), nn.ELU(),
-            nn.Conv2d(48, 64, 3, stride=1, padding=1), nn.ELU(),
-            nn.Conv2d(64, 64, 3, stride=1, padding=1), nn.ELU(),
+            nn.Conv2d(3, 24, 5, stride=2), ELU(),
+            nn.Conv2d(24, 36, 5, stride=2), ELU(),
+            nn.Conv2d(36, 48, 5, stride=2), ELU(),
+            nn.Conv2d(48, 64, 3, stride=1, padding=1), ELU(),
+            nn.Conv2d(64, 64, 3, stride=1, padding=1), ELU(),
         )
         h, w = cfg.image_size
         for k, s in ((5, 2), (5, 2), (5, 2)):
@@ -72,8 +107,8 @@ class PerceptionNet(nn.Module):
             raise ValueError(f"image_size {cfg.image_size} is too small for the network")
         self.fc = nn.Sequential(
             nn.Flatten(),
-            nn.Linear(64 * h * w, cfg.fc1), nn.ELU(),
-            nn.Linear(cfg.fc1, cfg.feature_dim), nn.ELU(),
+            nn.Linear(64 * h * w, cfg.fc1), ELU(),
+            nn.Linear(cfg.fc1, cfg.feature_dim), ELU(),
         )
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
