@@ -176,6 +176,28 @@ def test_each_car_of_a_rollout_stops_at_its_own_step_cap():
         rollout("dirl-speedway", hold_axis, Starts.line(), steps=0)
 
 
+def test_a_per_car_policy_sees_only_the_cars_still_driving_and_drives_the_same():
+    """rollout gives a `per_car` policy the observations of the cars still driving only (the
+    stopped ones get a zero action); the drives are those of the same policy given every car."""
+    from dirl.learn.evaluate import per_car
+
+    seen = []
+
+    def marked(obs, env=None):
+        seen.append(len(obs["sensors"]))
+        return hold_axis(obs, env)
+
+    kw = dict(steps=np.array([30, 10, 20]), laps=None, horizons=(30,), image=False)
+    every = rollout("dirl-speedway", hold_axis, Starts(True, 2, 0), **kw)
+    rows = rollout("dirl-speedway", per_car(marked), Starts(True, 2, 0), **kw)
+    assert seen == [3] * 10 + [2] * 10 + [1] * 10
+    for f in ("distance_m", "steps", "total_return", "zone_returns", "lap_time_s"):
+        np.testing.assert_array_equal(getattr(rows, f), getattr(every, f), err_msg=f)
+    for a, b in zip(rows.trajectories, every.trajectories, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert rows.failure == every.failure
+
+
 def test_the_protocol_drives_the_test_starts_and_laps_from_the_line_and_the_points():
     """The expert laps dirl-speedway from the start line and from every lap point and never
     fails from the test starts; a policy that steers left fails from all of them; the paired
@@ -328,8 +350,12 @@ def _summary(run: Path) -> dict:
 
 
 def test_train_quick_writes_a_complete_run_folder(tmp_path):
-    r = run_cli(["dirl.train", "--quick", "--run.out", str(tmp_path), "--run.no-progress"])
+    r = run_cli(["dirl.train", "--quick", "--run.out", str(tmp_path), "--run.no-progress", "--eval.workers", "2"])
     assert r.returncode == 0, r.stderr[-3000:]
+    # The policies with checkpoint files were evaluated in the worker processes (their figures,
+    # checked below against drives in this process, are the same).
+    for name in ("il", "il@k2", "dirl"):
+        assert f"[eval] {name} on dirl-speedway: driven by a worker" in r.stdout, name
     (run,) = list(tmp_path.iterdir())
     for f in ("config.toml", "report.md", "summary.json", "learning_curve.png", "test_starts_map.png",
               "camera_dirl.gif", "test_trajectories.npz", "il/il.pt", "il/dataset.npz", "il/dagger.csv",
@@ -378,21 +404,23 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     assert "The run's policy `dirl` (rl/best.pt)" in (run / "report.md").read_text()
     assert sum(il[f"test_return_{z}"] for z in ZONE_NAMES) == pytest.approx(il["test_return"])
     assert "## Where the return is earned" in (run / "report.md").read_text()
-    # dirl.view drives the run's policies: the IL policy from the start line as its test drive did.
+    # dirl.view drives the run's policies: the IL policy from the start line as its test drive did
+    # (to float rounding: the test drive inferred its start-line car beside the selection starts'
+    # cars while they drove, and a convolution's last bits depend on the batch).
     from dirl import view
 
     view.main(["--run", str(run), "--policy", "il", "--out", str(tmp_path / "view" / "il.gif"), "--steps", "300"])
     view.main(["--run", str(run), "--policy", "dirl", "--out", str(tmp_path / "view" / "best.gif"), "--steps", "40"])
     assert (tmp_path / "view" / "il_map.png").is_file() and (tmp_path / "view" / "best_grid.png").is_file()
     _, path, _, row = view.record("dirl-speedway", 300, 5, (64, 64), act=net_policy(il_net), action_repeat=2)
-    assert row["distance_m"] == tests[0]["distance_m"] and len(path) == tests[0]["steps"]
+    assert row["distance_m"] == pytest.approx(tests[0]["distance_m"], rel=1e-4) and len(path) == tests[0]["steps"]
     # The saved config rebuilds the run: the same tree, and a learner with latest.pt's weights.
     from dirl.learn.config import load_file, with_quick
     from dirl.learn.pipeline import load_run
 
     cfg = load_file(run / "config.toml")
     want = with_quick(TrainConfig())
-    assert cfg.rl == want.rl and cfg.il == want.il and cfg.eval == want.eval
+    assert cfg.rl == want.rl and cfg.il == want.il and cfg.eval == dataclasses.replace(want.eval, workers=2)
     learner, _, _ = load_run(run)
     saved = load_checkpoint(run / "rl" / "latest.pt")["learner"]["module"]
     assert all(torch.equal(v, saved[k]) for k, v in learner.agent.state_dict().items())

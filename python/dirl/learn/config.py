@@ -255,8 +255,15 @@ class EvalConfig:
     final: bool = True
     """Also test the RL actor at the end of training (rl/latest.pt, `<algo>-final`) beside the
     run's policy, the test drive chosen on the selection starts (rl/best.pt)."""
+    workers: int = 1
+    """Processes of the final evaluation: with more than 1, that many (track, policy)
+    evaluations are driven at once, each in a process of one PyTorch thread (the policies
+    whose weights are checkpoint files; the others and the reference driver in the run's own
+    process). Each evaluation is the same batch of cars as in one process, so the same figures.
+    The workers are spawned: a script that calls `pipeline.run` needs `if __name__ == "__main__":`."""
 
     def __post_init__(self):
+        _check(self.workers >= 1, "eval.workers", f"must be at least 1, got {self.workers}")
         _check(_finite(self.lap_seconds) and self.lap_seconds > 0, "eval.lap_seconds", f"must be > 0, got {self.lap_seconds}")
         _check(self.every >= 0 and self.selection_starts >= 0, "eval.every/selection_starts", "must be >= 0")
         _check(self.starts >= 2, "eval.starts", f"must be at least 2 (a paired comparison), got {self.starts}")

@@ -15,7 +15,9 @@ starts and the lap drives (`evaluate_policy`, `TEST_SEED`, `LAP_POINTS`), compar
 start (`compare`, `paired_difference`) and against the reference driver (`headroom_captured`).
 
 A policy is `act(obs, env) -> (N, 3)` actions; `obs` is the VecEnv's observation of all N cars
-(a car that has stopped keeps being stepped, and its figures no longer change).
+(a car that has stopped keeps being stepped, and its figures no longer change). A policy marked
+`per_car` (a network on each car's own image: `net_policy`, a learner's `policy()`) is given
+only the cars still driving, and the stopped ones get a zero action.
 
 The figures of one car's drive (`Drives.row(i)`):
 - `distance_m`: distance raced before the drive stopped; `laps`: laps completed (distance over
@@ -53,6 +55,14 @@ STRAIGHT_D1 = dirl.REWARD_PARAMS["d_approach"]
 CURVE_KMH = dirl.REWARD_PARAMS["alpha"]
 #: eq7's zones, in the order `eq7_zones` returns them.
 ZONE_NAMES = ("straight", "approach", "curve")
+
+
+def per_car(act: Act) -> Act:
+    """Marks `act` as a policy whose action for a car depends on that car's observation only,
+    so that `rollout` infers only the cars still driving (in the evaluation's lap drives, 36 %
+    of the cars stepped had stopped; docs/benchmarks.md)."""
+    act.per_car = True
+    return act
 
 
 def eq7_zones(d1: np.ndarray) -> dict[str, np.ndarray]:
@@ -217,8 +227,14 @@ def rollout(track, act: Act, starts: Starts | None = None, *, reward: str = "eq7
     by_zone = np.zeros((n, len(ZONE_NAMES)))
     failure = ["none"] * n
     traj: list[list] = [[] for _ in range(n)] if record else []
+    rows = getattr(act, "per_car", False)
     for t in range(1, steps + 1):
-        obs, r, term, _, info = env.step(np.asarray(act(obs, env), np.float32))
+        if rows and not active.all():
+            a = np.zeros((n, 3), np.float32)
+            a[active] = act({k: v[active] for k, v in obs.items()}, env)
+        else:
+            a = np.asarray(act(obs, env), np.float32)
+        obs, r, term, _, info = env.step(a)
         if on_step is not None:
             on_step(t, obs, env)
         idx = np.flatnonzero(active)
@@ -278,7 +294,7 @@ def net_policy(net, device=None) -> Act:
     @torch.no_grad()
     def act(obs: dict, env=None) -> np.ndarray:
         return net(torch.from_numpy(obs["image"]).to(device)).cpu().numpy().astype(np.float32)
-    return act
+    return per_car(act)
 
 
 def paired_difference(a: np.ndarray, b: np.ndarray, n_boot: int = 10_000, seed: int = 0) -> dict:

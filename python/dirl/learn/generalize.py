@@ -42,7 +42,7 @@ TRAIN_TRACKS = ("dirl-speedway", "dirl-technical", "dirl-spirals", "g-track-1", 
 VALID_TRACKS = ("aalborg", "ruudskogen", "e-track-6", "michigan")
 SINGLE_TRACK = "g-track-1"
 SETTINGS = {"il": {"num_envs": 12, "labels": 48_000, "max_updates": 2_000, "visual_randomization": 1.0},
-            "eval": {"reference": False, "final": False, "starts": 16}}
+            "eval": {"reference": False, "final": False, "starts": 16, "workers": 2}}
 """What the experiment sets over `dirl.train`'s defaults: one IL car per training track, 16x
 the labels and 3.3x the updates of a round (12 tracks instead of one; from the validation
 tracks' evaluation starts, 48,000 labels a round failed from 17 of 64, 12,000 from 20 (48,000
@@ -52,7 +52,9 @@ with it, 34 without); no reference-driver search (its headroom is a single-track
 DIRL's policy (best.pt) only, not its final actor too, and 16 test starts a track instead of
 32 (the time: 153 policy evaluations, 41 tracks for each of the multi-track run's three (IL at
 20 ms and at k, DIRL) and 30 for the baseline, against a 3-hour budget on 2 CPU cores;
-docs/benchmarks.md)."""
+docs/benchmarks.md); the evaluations two at a time, in worker processes (`eval.workers`: the
+multi-track run's evaluation is the study's longest part, and the single-track run has
+finished before it starts: at 109 and 120 min in the study of 2026-12-21)."""
 QUICK_SETS = (2, 1, 1)
 """`--quick`: the first 2 training tracks, 1 validation and 1 test track, on `--quick` budgets."""
 POLICIES = (("single-track", "il", "IL, g-track-1 only"), ("multi-track", "il", "IL, multi-track"),

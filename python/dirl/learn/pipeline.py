@@ -179,8 +179,41 @@ def load_run(run: Path, checkpoint: Path | None = None):
     return load_learner(cfg, il_net, checkpoint or run / "rl" / "latest.pt"), il_net, cfg
 
 
+def is_il(name: str) -> bool:
+    """Whether a policy of the evaluation is the IL net (at its own rate or at the run's)."""
+    return name == "il" or name.startswith("il@")
+
+
+def _evaluate_to_file(cfg: TrainConfig, name: str, k: int, src: Path, il_file: Path | None, track: str,
+                      path: Path, key: str, kw: dict) -> None:
+    """One evaluation in a worker process (`eval.workers`): the policy rebuilt from its
+    checkpoint file on the CPU, one PyTorch thread, the evaluation saved to `path` with `key`."""
+    import torch
+
+    from dirl.learn.evaluate import evaluate_policy, net_policy, save_evaluation
+    from dirl.learn.split import load_il_checkpoint
+
+    torch.set_num_threads(1)
+    il_net = load_il_checkpoint(il_file)[0] if il_file else None
+    act = net_policy(il_net, torch.device("cpu")) if is_il(name) else load_learner(cfg, il_net, src).policy()
+    save_evaluation(path, evaluate_policy(act, track, name, action_repeat=k, **kw), key)
+
+
+def _drive_in_workers(cfg: TrainConfig, jobs: list[tuple], il_file: Path | None, bar: Bar) -> None:
+    """`jobs` (name, k, src, track, path, key, kw) in `eval.workers` spawned processes."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(cfg.eval.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(_evaluate_to_file, cfg, name, k, src, il_file, t, path, key, kw): (name, t)
+                   for name, k, src, t, path, key, kw in jobs}
+        for f in as_completed(futures):
+            f.result()
+            bar.log(f"[eval] {futures[f][0]} on {futures[f][1]}: driven by a worker")
+
+
 def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar, cache: Path | None = None,
-                   sources: dict[str, Path] | None = None) -> dict:
+                   sources: dict[str, Path] | None = None, il_file: Path | None = None) -> dict:
     """The evaluation protocol on the training tracks and `eval.tracks`: each policy of
     `policies` (name -> (act, action repeat)) and, with `eval.reference`, the reference driver
     (searched on the selection starts) from the test starts and on the lap drives; then each
@@ -188,25 +221,39 @@ def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar, cache: Path | Non
     test starts) and the headroom it captures. A policy whose weights are a checkpoint file
     (`sources`: name -> path) has each track's evaluation kept in `cache`
     (`<track>__<policy>.npz`, with the checkpoint's digest and the settings) and reused from
-    there instead of driven again (a run resumed during its evaluation). Returns track ->
-    {"evals", "rows", "baseline", "reference"}."""
+    there instead of driven again (a run resumed during its evaluation). With `eval.workers` >
+    1 those are driven first, in worker processes (`il_file`: the IL checkpoint a learner's
+    policy is built on). Returns track -> {"evals", "rows", "baseline", "reference"}."""
     import json
 
     from dirl.learn.evaluate import compare, evaluate_policy, load_evaluation, save_evaluation
     from dirl.learn.storage import recorded_digest
     from dirl.learn.yardstick import reference_policy, search_reference
 
+    kw = dict(reward=cfg.run.reward, starts=cfg.eval.starts, seconds=cfg.eval.seconds, image_size=cfg.run.image_size,
+              lap_seconds=cfg.eval.lap_seconds)
+    digests = {name: recorded_digest(Path(src)) for name, src in (sources or {}).items() if cache and name in policies}
+
+    def kept(t, name: str, k: int) -> tuple[Path | None, str | None]:
+        """Where the evaluation of `name` on `t` is kept, and its key (None: it is not kept)."""
+        if not digests.get(name):
+            return None, None
+        key = json.dumps({"track": str(t), "policy": name, "action_repeat": k, "weights": digests[name], **kw},
+                         sort_keys=True)
+        return cache / f"{Path(str(t)).name}__{name}.npz", key
+
+    if cfg.eval.workers > 1:
+        jobs = [(name, k, Path(sources[name]), t, path, key, kw) for t in cfg.test_tracks
+                for name, (_, k) in policies.items() for path, key in [kept(t, name, k)]
+                if path and load_evaluation(path, key) is None]
+        if jobs:
+            cache.mkdir(parents=True, exist_ok=True)
+            _drive_in_workers(cfg, jobs, il_file, bar)
     out = {}
     for t in cfg.test_tracks:
-        kw = dict(reward=cfg.run.reward, starts=cfg.eval.starts, seconds=cfg.eval.seconds, image_size=cfg.run.image_size,
-                  lap_seconds=cfg.eval.lap_seconds)
         evals, ref = {}, None
         for name, (act, k) in policies.items():
-            src = (sources or {}).get(name)
-            digest = recorded_digest(Path(src)) if cache and src else None
-            path = cache / f"{Path(str(t)).name}__{name}.npz" if digest else None
-            key = path and json.dumps({"track": str(t), "policy": name, "action_repeat": k, "weights": digest, **kw},
-                                      sort_keys=True)
+            path, key = kept(t, name, k)
             if path and (ev := load_evaluation(path, key)) is not None:
                 bar.log(f"[eval] {name} on {t}: kept in {path}")
             else:
@@ -221,7 +268,7 @@ def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar, cache: Path | Non
             ref, _ = search_reference(t, cfg.run.reward, max(cfg.eval.selection_starts, 2), cfg.eval.seconds)
             evals["reference"] = evaluate_policy(reference_policy(ref), t, "reference", image=False,
                                                  expert_speed=ref["expert_speed"], **kw)
-        ils = [n for n in evals if n == "il" or n.startswith("il@")]
+        ils = [n for n in evals if is_il(n)]
         baseline = max(ils, key=lambda n: evals[n].returns.mean()) if ils else next(iter(evals))
         out[t] = {"evals": evals, "rows": compare(evals, baseline, "reference" if ref else None),
                   "baseline": baseline, "reference": ref}
@@ -282,7 +329,7 @@ def run(cfg: TrainConfig, resume: str = "", *, threads: int | None = None, liste
         if cfg.eval.final and best.is_file():
             policies[f"{cfg.run.algo}-final"] = final
     t2 = time.perf_counter()
-    evals = evaluate_stage(cfg, policies, bar, run_dir / "eval", sources)
+    evals = evaluate_stage(cfg, policies, bar, run_dir / "eval", sources, il_file if il_net is not None else None)
     main = cfg.run.algo if cfg.run.algo in policies else next(iter(policies))
     clip = camera_clip(policies[main][0], cfg.run.track, run_dir / f"camera_{main}.gif", policies[main][1],
                        cfg.run.image_size)

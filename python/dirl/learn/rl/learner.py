@@ -170,7 +170,9 @@ class Learner:
 
     def policy(self) -> Callable[[dict, object], np.ndarray]:
         """The aggregated deterministic policy on raw observations (images only), for evaluation."""
-        return lambda obs, env=None: self.act(self.encode(obs["image"]))
+        from dirl.learn.evaluate import per_car
+
+        return per_car(lambda obs, env=None: self.act(self.encode(obs["image"])))
 
     def state(self) -> dict:
         return self.agent.full_state()
