@@ -252,6 +252,9 @@ class EvalConfig:
     returns averaged over all of them); empty: the training tracks."""
     il: bool = True
     """Also test the IL policy (at its trained control rate and at the run's) as the baseline."""
+    il_at_k: bool = True
+    """Drive the IL policy at the run's action repeat too (`il@k<k>`), and make the baseline the
+    better of its two rates on each track's test starts (False: IL at its labels' 20 ms only)."""
     final: bool = True
     """Also test the RL actor at the end of training (rl/latest.pt, `<algo>-final`) beside the
     run's policy, the test drive chosen on the selection starts (rl/best.pt)."""

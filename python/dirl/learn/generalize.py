@@ -42,16 +42,18 @@ TRAIN_TRACKS = ("dirl-speedway", "dirl-technical", "dirl-spirals", "g-track-1", 
 VALID_TRACKS = ("aalborg", "ruudskogen", "e-track-6", "michigan")
 SINGLE_TRACK = "g-track-1"
 SETTINGS = {"il": {"num_envs": 12, "labels": 48_000, "max_updates": 2_000, "visual_randomization": 1.0},
-            "eval": {"reference": False, "final": False, "starts": 16, "workers": 2}}
+            "eval": {"reference": False, "final": False, "il_at_k": False, "starts": 16, "workers": 2}}
 """What the experiment sets over `dirl.train`'s defaults: one IL car per training track, 16x
 the labels and 3.3x the updates of a round (12 tracks instead of one; from the validation
 tracks' evaluation starts, 48,000 labels a round failed from 17 of 64, 12,000 from 20 (48,000
 gained +13,090 [+8,270, +18,074] paired), four cars a track from 28 and 4,000 updates a round
 from 20: docs/history.md); the IL cars' looks randomised (28 of 64 selection drives failed
 with it, 34 without); no reference-driver search (its headroom is a single-track question);
-DIRL's policy (best.pt) only, not its final actor too, and 16 test starts a track instead of
-32 (the time: 153 policy evaluations, 41 tracks for each of the multi-track run's three (IL at
-20 ms and at k, DIRL) and 30 for the baseline, against a 3-hour budget on 2 CPU cores;
+DIRL's policy (best.pt) only, not its final actor too, IL at its 20 ms only, not at the
+run's action repeat too (in the study of 2026-12-21 IL at k = 2 was IL at 20 ms on every set:
++20 [-259, +287] over the test starts, the same failures and laps), and 16 test starts a track instead of
+32 (the time: 112 policy evaluations, 41 tracks for each of the multi-track run's IL and DIRL
+and 30 for the baseline, against a 3-hour budget on 2 CPU cores;
 docs/benchmarks.md); the evaluations two at a time, in worker processes (`eval.workers`: the
 multi-track run's evaluation is the study's longest part, and the single-track run has
 finished before it starts: at 109 and 120 min in the study of 2026-12-21)."""

@@ -310,7 +310,7 @@ def run(cfg: TrainConfig, resume: str = "", *, threads: int | None = None, liste
     sources = {}  # policy -> the checkpoint file of its weights
     if il_net is not None and (cfg.eval.il or cfg.run.algo in ("il", "dagger")):
         policies["il"] = (net_policy(il_net.to(device), device), 1)  # the rate of its labels
-        if k > 1:
+        if k > 1 and cfg.eval.il_at_k:
             policies[f"il@k{k}"] = (policies["il"][0], k)
         sources |= {name: il_file for name in policies}
     if cfg.run.algo in RL_ALGOS:

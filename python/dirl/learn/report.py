@@ -258,7 +258,7 @@ def write_report(cfg, run: Path, il_rounds, rl_res, evals, wall: dict, first_lap
     k = cfg.rl.action_repeat
     h = cfg.eval.seconds
     md = [f"# {algo} on {track_name} (reward {cfg.run.reward}, seed {cfg.run.seed})", ""]
-    if k > 1:
+    if k > 1 and cfg.eval.il_at_k:
         md += [f"Action repeat {k}: an RL action is held for {k} x 20 ms. The IL policy is driven at its labels' "
                f"20 ms (`il`) and at the run's rate (`il@k{k}`); the better of the two on the test starts is the baseline.", ""]
     cols = ["track", "policy", "action_repeat", "test_return", "test_return_sd", "against baseline", "headroom",
