@@ -133,6 +133,9 @@ def test_generalize_quick_writes_its_report_and_reuses_finished_runs(tmp_path):
     multi = json.loads((out / "runs" / "multi-track" / "summary.json").read_text())
     assert multi["config"]["run"]["tracks"] == sets["training"][1:]
     assert multi["config"]["eval"]["selection_tracks"] == sets["validation"]
+    # IL at its labels' 20 ms only (eval.il_at_k false), DIRL at the run's action repeat.
+    assert {(r["policy"], r["action_repeat"]) for r in multi["evaluation"]} == {("il", 1), ("dirl", 2)}
+    assert "il@k" not in (out / "runs" / "multi-track" / "report.md").read_text()
     single = json.loads((out / "runs" / "single-track" / "summary.json").read_text())
     assert single["config"]["run"]["track"] == "g-track-1" and single["config"]["run"]["tracks"] == []
     assert {r["policy"] for r in single["evaluation"]} == {"il"}  # at its labels' 20 ms only: no RL stage

@@ -60,21 +60,19 @@ POLICIES = ("il", "dirl", "dirl-final")
 def run_policy(run: Path, policy: str):
     """(act, action repeat, track, image size) of a run folder's `policy` (one of POLICIES)."""
     from dirl.learn.config import saved_config
-    from dirl.learn.evaluate import net_policy
-    from dirl.learn.pipeline import load_learner
-    from dirl.learn.split import load_il_checkpoint
+    from dirl.learn.pipeline import policy_from_files
 
     cfg = saved_config(run)
     il_path = Path(cfg.run.il_checkpoint or run / "il" / "il.pt")
-    il_net = load_il_checkpoint(il_path)[0] if il_path.is_file() else None
+    il_file = il_path if il_path.is_file() else None
     if policy == "il":
-        if il_net is None:
+        if il_file is None:
             raise SystemExit(f"--policy il: {run} has no IL policy ({il_path} is missing)")
-        return net_policy(il_net), 1, cfg.run.track, cfg.run.image_size
+        return policy_from_files(cfg, il_file), 1, cfg.run.track, cfg.run.image_size
     ck = run / "rl" / ("best.pt" if policy == "dirl" and (run / "rl" / "best.pt").is_file() else "latest.pt")
     if not ck.is_file():
         raise SystemExit(f"--policy {policy}: {run} has no {ck.relative_to(run)} (a run of {cfg.run.algo})")
-    return load_learner(cfg, il_net, ck).policy(), cfg.rl.action_repeat, cfg.run.track, cfg.run.image_size
+    return policy_from_files(cfg, il_file, ck), cfg.rl.action_repeat, cfg.run.track, cfg.run.image_size
 
 
 def save_gif(frames, path: Path, scale: int, fps: int) -> None:

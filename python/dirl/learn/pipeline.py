@@ -168,6 +168,16 @@ def load_learner(cfg: TrainConfig, il_net, checkpoint: Path, device=None):
     return learner
 
 
+def policy_from_files(cfg: TrainConfig, il_file: Path | None, checkpoint: Path | None = None):
+    """A policy rebuilt from its files on the CPU: the IL net of `il_file`, or with `checkpoint`
+    (an RL checkpoint) the learner's actor on that IL net (`il_file` None: a run without one, ddpg)."""
+    from dirl.learn.evaluate import net_policy
+    from dirl.learn.split import load_il_checkpoint
+
+    il_net = load_il_checkpoint(il_file)[0] if il_file else None
+    return net_policy(il_net) if checkpoint is None else load_learner(cfg, il_net, checkpoint).policy()
+
+
 def load_run(run: Path, checkpoint: Path | None = None):
     """A run folder's (learner with the weights of `checkpoint`, default rl/latest.pt; IL net; config), on the CPU."""
     from dirl.learn.config import saved_config
@@ -190,12 +200,10 @@ def _evaluate_to_file(cfg: TrainConfig, name: str, k: int, src: Path, il_file: P
     checkpoint file on the CPU, one PyTorch thread, the evaluation saved to `path` with `key`."""
     import torch
 
-    from dirl.learn.evaluate import evaluate_policy, net_policy, save_evaluation
-    from dirl.learn.split import load_il_checkpoint
+    from dirl.learn.evaluate import evaluate_policy, save_evaluation
 
     torch.set_num_threads(1)
-    il_net = load_il_checkpoint(il_file)[0] if il_file else None
-    act = net_policy(il_net, torch.device("cpu")) if is_il(name) else load_learner(cfg, il_net, src).policy()
+    act = policy_from_files(cfg, il_file, None if is_il(name) else src)
     save_evaluation(path, evaluate_policy(act, track, name, action_repeat=k, **kw), key)
 
 
@@ -242,10 +250,16 @@ def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar, cache: Path | Non
                          sort_keys=True)
         return cache / f"{Path(str(t)).name}__{name}.npz", key
 
+    found = {}  # (track, policy) -> its kept evaluation, read once
     if cfg.eval.workers > 1:
-        jobs = [(name, k, Path(sources[name]), t, path, key, kw) for t in cfg.test_tracks
-                for name, (_, k) in policies.items() for path, key in [kept(t, name, k)]
-                if path and load_evaluation(path, key) is None]
+        jobs = []
+        for t in cfg.test_tracks:
+            for name, (_, k) in policies.items():
+                path, key = kept(t, name, k)
+                if path and (ev := load_evaluation(path, key)) is not None:
+                    found[t, name] = ev
+                elif path:
+                    jobs.append((name, k, Path(sources[name]), t, path, key, kw))
         if jobs:
             cache.mkdir(parents=True, exist_ok=True)
             _drive_in_workers(cfg, jobs, il_file, bar)
@@ -254,7 +268,7 @@ def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar, cache: Path | Non
         evals, ref = {}, None
         for name, (act, k) in policies.items():
             path, key = kept(t, name, k)
-            if path and (ev := load_evaluation(path, key)) is not None:
+            if path and (ev := found.pop((t, name), None) or load_evaluation(path, key)) is not None:
                 bar.log(f"[eval] {name} on {t}: kept in {path}")
             else:
                 bar.log(f"[eval] {name} on {t}")
