@@ -283,6 +283,12 @@ def test_an_evaluation_kept_in_the_run_folder_is_reused_only_for_the_same_weight
     again = evaluate_stage(cfg, policies, bar, cache, {"expert": weights})
     assert driven == ["left"] * len(cfg.test_tracks)  # the policy without a file is driven again
     assert same([r for t in first for r in first[t]["rows"]], [r for t in again for r in again[t]["rows"]])
+    # With worker processes too, a kept evaluation is read, not given to a worker.
+    driven.clear()
+    two = evaluate_stage(dataclasses.replace(cfg, eval=dataclasses.replace(cfg.eval, workers=2)), policies, bar, cache,
+                         {"expert": weights})
+    assert driven == ["left"] * len(cfg.test_tracks)
+    assert same([r for t in first for r in first[t]["rows"]], [r for t in two for r in two[t]["rows"]])
     save_checked(weights, b"new weights")
     driven.clear()
     evaluate_stage(cfg, {"expert": (expert, 1)}, bar, cache, {"expert": weights})
