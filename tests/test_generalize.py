@@ -115,7 +115,8 @@ def test_the_track_sets_of_generalize_are_disjoint_and_cover_torcs_data():
 def test_generalize_quick_writes_its_report_and_reuses_finished_runs(tmp_path):
     torcs_data_or_skip()
     out = tmp_path / "gen"
-    cmd = [sys.executable, "-m", "dirl.experiments", "generalize", "--quick", "--no-progress", "--out", str(out)]
+    cmd = [sys.executable, "-m", "dirl.experiments", "generalize", "--quick", "--no-progress", "--seeds", "2",
+           "--out", str(out)]
     r = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     md = (out / "generalize.md").read_text()
@@ -123,25 +124,37 @@ def test_generalize_quick_writes_its_report_and_reuses_finished_runs(tmp_path):
     sets = report["sets"]
     assert [len(sets[k]) for k in ("training", "validation", "test")] == [2, 1, 1]
     tracks = [t for k in ("training", "validation", "test") for t in sets[k]]
+    assert report["seeds"] == [0, 1]
     for label in ("IL, multi-track", "DIRL, multi-track"):
         assert label in md
-        assert sorted(r["track"] for r in report["rows"] if r["label"] == label) == sorted(tracks)
+        for seed in (0, 1):
+            assert sorted(r["track"] for r in report["rows"] if r["label"] == label and r["seed"] == seed) == sorted(tracks)
+        assert sorted(r["track"] for r in report["pooled"] if r["label"] == label) == sorted(tracks)
     baseline = "IL, g-track-1 only"  # evaluated on g-track-1 (not in the quick sets), validation and test tracks
     assert baseline in md and "60 s more, at most 12 s)" in md  # the lap drives' limit, --quick's
-    assert sorted(r["track"] for r in report["rows"] if r["label"] == baseline) == sorted(sets["validation"] + sets["test"])
+    assert sorted(r["track"] for r in report["pooled"] if r["label"] == baseline) == sorted(sets["validation"] + sets["test"])
     assert (out / "test_tracks_map.png").stat().st_size > 10_000
-    multi = json.loads((out / "runs" / "multi-track" / "summary.json").read_text())
+    # Over the seeds: DIRL's paired difference to the IL of its own seed, each start's averaged.
+    for p in (p for p in report["pooled"] if p["label"] == "DIRL, multi-track"):
+        il = {r["seed"]: r["test_returns"] for r in report["rows"] if r["track"] == p["track"] and r["label"] == "IL, multi-track"}
+        dirl_ = {r["seed"]: r["test_returns"] for r in report["rows"] if r["track"] == p["track"] and r["label"] == "DIRL, multi-track"}
+        assert p["paired"]["per_seed"] == pytest.approx([np.mean(np.subtract(dirl_[s], il[s])) for s in (0, 1)])
+        assert p["paired"]["mean"] == pytest.approx(np.mean(p["paired"]["per_seed"]))
+        fails = sum(r["test_failures"] for r in report["rows"] if r["track"] == p["track"] and r["label"] == p["label"])
+        assert p["failures"] == f"{fails}/{2 * report['rows'][0]['test_starts']}"
+    multi = json.loads((out / "runs" / "multi-track-s0" / "summary.json").read_text())
     assert multi["config"]["run"]["tracks"] == sets["training"][1:]
     assert multi["config"]["eval"]["selection_tracks"] == sets["validation"]
     # IL at its labels' 20 ms only (eval.il_at_k false), DIRL at the run's action repeat.
     assert {(r["policy"], r["action_repeat"]) for r in multi["evaluation"]} == {("il", 1), ("dirl", 2)}
-    assert "il@k" not in (out / "runs" / "multi-track" / "report.md").read_text()
-    single = json.loads((out / "runs" / "single-track" / "summary.json").read_text())
+    assert "il@k" not in (out / "runs" / "multi-track-s0" / "report.md").read_text()
+    assert json.loads((out / "runs" / "multi-track-s1" / "summary.json").read_text())["config"]["run"]["seed"] == 1
+    single = json.loads((out / "runs" / "single-track-s0" / "summary.json").read_text())
     assert single["config"]["run"]["track"] == "g-track-1" and single["config"]["run"]["tracks"] == []
     assert {r["policy"] for r in single["evaluation"]} == {"il"}  # at its labels' 20 ms only: no RL stage
     again = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr[-3000:]
-    assert again.stdout.count("[generalize] reusing") == 2
+    assert again.stdout.count("[generalize] reusing") == 4
     rows = json.loads((out / "generalize.json").read_text())["rows"]
     assert json.dumps(rows) == json.dumps(report["rows"])  # the same figures (NaN included), not retrained
 

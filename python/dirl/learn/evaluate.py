@@ -306,6 +306,13 @@ def paired_difference(a: np.ndarray, b: np.ndarray, n_boot: int = 10_000, seed: 
     return {"mean": float(d.mean()), "ci95": (float(lo), float(hi)), "n": len(d)}
 
 
+def pooled_difference(diffs: list[np.ndarray]) -> dict:
+    """Per-start differences of several seeds, every seed from the same starts: the mean over
+    seeds of each start's difference, bootstrapped over starts; and the per-seed means."""
+    m = np.mean(np.stack(diffs), axis=0)
+    return paired_difference(m, np.zeros_like(m)) | {"per_seed": [float(d.mean()) for d in diffs]}
+
+
 def selection_score(test: dict) -> tuple[int, float]:
     """How checkpoints and DAgger rounds rank (higher is better), from a `training_test`: fewer
     failures from the selection starts, then the higher mean return over them."""

@@ -187,17 +187,6 @@ def paper_jobs(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int
     return jobs
 
 
-def _pooled(diffs: list[np.ndarray]) -> dict:
-    """Per-start differences of several seeds: the mean over seeds of each start's difference,
-    bootstrapped over starts; and the per-seed means."""
-    from dirl.learn.evaluate import paired_difference
-
-    m = np.mean(np.stack(diffs), axis=0)
-    pd_ = paired_difference(m, np.zeros_like(m))
-    per_seed = [float(d.mean()) for d in diffs]
-    return pd_ | {"per_seed": per_seed}
-
-
 def _ci(d: dict) -> str:
     return f"{d['mean']:+,.0f} [{d['ci95'][0]:+,.0f}, {d['ci95'][1]:+,.0f}]"
 
@@ -205,7 +194,7 @@ def _ci(d: dict) -> str:
 def compare_runs(runs: dict, tracks: list[str]) -> dict:
     """The protocol's figures of a `paper` study, per track: the IL baseline of each seed and
     every policy's per-seed figures against it."""
-    from dirl.learn.evaluate import headroom_captured
+    from dirl.learn.evaluate import headroom_captured, pooled_difference
 
     out = {}
     for track in tracks:
@@ -239,7 +228,7 @@ def compare_runs(runs: dict, tracks: list[str]) -> dict:
             diffs = [per[sd][name]["policy"]["test_returns"] - per[sd]["il"]["test_returns"] for sd in same]
             heads = [headroom_captured(float(per[sd][name]["policy"]["test_return"]), float(per[sd]["il"]["test_return"]),
                                        float(per[sd]["reference"]["test_return"])) for sd in same if per[sd]["reference"]]
-            rows[name] = {"seeds": seeds_, "paired": _pooled(diffs) if diffs else None,
+            rows[name] = {"seeds": seeds_, "paired": pooled_difference(diffs) if diffs else None,
                           "headroom": heads, "return": [float(per[sd][name]["policy"]["test_return"]) for sd in seeds_],
                           "failures": [int(per[sd][name]["policy"]["test_failures"]) for sd in seeds_],
                           "il_failures": [int(per[sd]["il"]["test_failures"]) for sd in seeds_],
@@ -558,9 +547,9 @@ def main(argv: list[str] | None = None) -> None:
                    help="generalize: one policy for many tracks (dirl.learn.generalize); "
                    "report: rebuild experiment.md from the runs of the study folder --out")
     p.add_argument("--quick", action="store_true", help="tiny budgets (a few minutes; CI runs this)")
-    p.add_argument("--seeds", type=int, default=3, help="IL seeds per track (paper), seeds (il); generalize: one seed")
+    p.add_argument("--seeds", type=int, default=3, help="IL seeds per track (paper), seeds (il, generalize)")
     p.add_argument("--first-seed", type=int, default=0, help="paper: the seeds are first-seed .. first-seed + seeds - 1; "
-                   "the report covers every run of --out, so a second invocation adds seeds to a study; generalize: the seed")
+                   "the report covers every run of --out, so a second invocation adds seeds to a study; generalize: the same")
     p.add_argument("--tracks", default="", help="comma-separated tracks (default: g-track-1 or dirl-speedway, dirl-technical, dirl-spirals)")
     p.add_argument("--steps", type=int, default=0, help=f"paper: RL env steps per run (default {PAPER_STEPS:,}; --quick: a few hundred)")
     p.add_argument("--methods", default="dagger,bc", help="il: dagger, bc or both")
@@ -602,7 +591,7 @@ def main(argv: list[str] | None = None) -> None:
     elif a.experiment == "generalize":
         from dirl.learn.generalize import run_generalize
 
-        path = run_generalize(out, a.quick, a.first_seed, a.progress, ray, a.threads)
+        path = run_generalize(out, a.quick, range(a.first_seed, a.first_seed + a.seeds), a.progress, ray, a.threads)
     elif a.experiment == "il":
         opts = {k: v for k, v in (("dagger_rounds", a.dagger_rounds), ("expert_speed", a.expert_speed)) if v is not None}
         path = run_il_study(tracks, a.seeds, a.quick, out, tuple(m.strip() for m in a.methods.split(",")), ray, a.threads,

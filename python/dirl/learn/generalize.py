@@ -10,7 +10,8 @@ scripts/setup.sh`):
 - test: every other torcs-data track. It is driven once, at the end, by the final
   configuration, and nothing is chosen or tuned on it.
 
-Two runs of `dirl.train`, each in `<out>/runs/`:
+For each seed (`--seeds`, 3; `--first-seed`) two runs of `dirl.train`, each in
+`<out>/runs/<name>-s<seed>`:
 - `multi-track`: IL with DAgger from images over the training tracks in one multi-track batch
   (`run.tracks`; the expert labels every car's state on its own track), then DIRL on the same
   tracks in one multi-track batch;
@@ -21,8 +22,9 @@ Two runs of `dirl.train`, each in `<out>/runs/`:
 Both are evaluated by the evaluation protocol (`dirl.learn.evaluate`: test starts, failures,
 distance before failure, a lap from the start line and from 4 lap points), 16 test starts a
 track, IL at its 20 ms and DIRL at the run's action repeat. `generalize.md` says, track by
-track, whether each policy laps it from the start line, the share of each set it laps, and
-shows on a map of each test track how far each policy got from the start line. A study folder given again with
+track and seed by seed, whether each policy laps it from the start line, how many tracks of
+each set it laps, DIRL's paired difference to its IL pooled over the seeds, and shows on a map
+of each test track how far each policy got from the start line. A study folder given again with
 `--out` reuses its finished runs and resumes an interrupted one (`dirl.train --resume`). With
 `--ray` the two runs are Ray tasks (`dirl.learn.distributed`).
 """
@@ -82,8 +84,13 @@ def track_sets(quick: bool) -> dict[str, list[str]]:
     return sets
 
 
+def run_name(kind: str, seed: int) -> str:
+    """A run's folder name under `<out>/runs`: `multi-track-s0`, `single-track-s0`, ..."""
+    return f"{kind}-s{seed}"
+
+
 def run_configs(sets: dict[str, list[str]], quick: bool, seed: int, out: Path, progress: bool) -> dict[str, TrainConfig]:
-    """The two runs' configs: the multi-track DIRL run and the single-track IL baseline."""
+    """One seed's two runs, by kind: the multi-track DIRL run and the single-track IL baseline."""
     train = sets["training"]
     evaluated = [*sets["validation"], *sets["test"]]
     common = {"run": {"seed": seed, "out": str(out / "runs"), "progress": progress},
@@ -102,9 +109,10 @@ def run_configs(sets: dict[str, list[str]], quick: bool, seed: int, out: Path, p
 
 
 def study_jobs(cfgs: dict[str, TrainConfig], out: Path) -> list:
-    """The runs still to do, as `distributed.Job`s in `<out>/runs/<name>`: a run with a
-    summary.json has finished and is reused; an interrupted one continues from its checkpoints
-    (`dirl.train --resume`); the two runs are independent, so on Ray they run side by side."""
+    """The runs still to do (`cfgs`: run name -> config), as `distributed.Job`s in
+    `<out>/runs/<name>`: a run with a summary.json has finished and is reused; an interrupted
+    one continues from its checkpoints (`dirl.train --resume`); the runs are independent, so on
+    Ray they run side by side."""
     from dirl.learn.config import to_dict
     from dirl.learn.distributed import Job
 
@@ -119,34 +127,82 @@ def study_jobs(cfgs: dict[str, TrainConfig], out: Path) -> list:
     return jobs
 
 
-def lap_rows(sets: dict[str, list[str]], summaries: dict[str, dict]) -> list[dict]:
-    """Per track and reported policy: its set and its evaluation row."""
+def lap_rows(sets: dict[str, list[str]], runs: dict[tuple[str, int], dict]) -> list[dict]:
+    """Per track, reported policy and seed: its set, the seed and its evaluation row, with the
+    per-start test returns (`runs`: (kind, seed) -> {"summary", "returns"})."""
+    seeds = sorted({s for _, s in runs})
     rows = []
     for kind, tracks in sets.items():
         for t in tracks:
             for run, policy, label in POLICIES:
-                r = next((r for r in summaries[run]["evaluation"] if r["track"] == t and r["policy"] == policy), None)
-                if r is not None:
-                    rows.append({"set": kind, "track": t, "label": label, **r})
+                for seed in seeds:
+                    r = next((r for r in runs[run, seed]["summary"]["evaluation"]
+                              if r["track"] == t and r["policy"] == policy), None)
+                    if r is not None:
+                        rows.append({"set": kind, "track": t, "label": label, "seed": seed, **r,
+                                     "test_returns": runs[run, seed]["returns"][f"{t}|{policy}"]})
     return rows
 
 
+def pooled_rows(rows: list[dict]) -> list[dict]:
+    """Per track and reported policy, over the seeds: the mean test return; DIRL's paired
+    difference to the multi-track IL of its own seed, each start's difference averaged over the
+    seeds and bootstrapped over the starts (`evaluate.pooled_difference`); failures and laps
+    summed; distances and speed averaged."""
+    from dirl.learn.evaluate import pooled_difference
+
+    il, dirl_ = POLICIES[1][2], POLICIES[2][2]
+    out = []
+    for key in dict.fromkeys((r["set"], r["track"], r["label"]) for r in rows):
+        mine = [r for r in rows if (r["set"], r["track"], r["label"]) == key]
+        before = [r["distance_before_failure_m"] for r in mine if np.isfinite(r["distance_before_failure_m"])]
+        row = {"set": key[0], "track": key[1], "label": key[2], "seeds": len(mine),
+               "test_return": float(np.mean([r["test_return"] for r in mine])),
+               "failures": f"{sum(r['test_failures'] for r in mine)}/{sum(r['test_starts'] for r in mine)}",
+               "distance_before_failure_m": float(np.mean(before)) if before else float("nan"),
+               "line laps": f"{sum(bool(r['start_line_lap']) for r in mine)}/{len(mine)}",
+               "point laps": f"{sum(r['lap_points_lapped'] for r in mine)}/{sum(r['lap_points'] for r in mine)}",
+               "line distance (m)": float(np.mean([max(0.0, r["start_line_distance_m"]) for r in mine])),
+               "avg_speed_kmh": float(np.mean([r["avg_speed_kmh"] for r in mine])), "vs IL": ""}
+        if key[2] == dirl_:
+            base = {r["seed"]: r for r in rows if (r["set"], r["track"], r["label"]) == (key[0], key[1], il)}
+            pairs = [np.subtract(r["test_returns"], base[r["seed"]]["test_returns"]) for r in mine if r["seed"] in base]
+            if pairs:
+                row["paired"] = pooled_difference(pairs)
+                row["vs IL"] = f"{row['paired']['mean']:+.0f} [{row['paired']['ci95'][0]:+.0f}, {row['paired']['ci95'][1]:+.0f}]"
+        out.append(row)
+    return out
+
+
 def shares(rows: list[dict], sets: dict[str, list[str]]) -> list[dict]:
-    """Per reported policy and set: how many tracks it laps from the start line."""
+    """Per reported policy and set: how many tracks it laps from the start line, seed by seed
+    (and their mean with several seeds)."""
+    seeds = sorted({r["seed"] for r in rows})
     out = []
     for _, _, label in POLICIES:
         row = {"policy": label}
         for kind in sets:
-            mine = [r for r in rows if r["label"] == label and r["set"] == kind]
-            lapped = sum(bool(r["start_line_lap"]) for r in mine)
-            row[kind] = f"{lapped}/{len(mine)} ({100 * lapped / max(1, len(mine)):.0f} %)" if mine else ""
+            counts = []
+            for seed in seeds:
+                mine = [r for r in rows if r["label"] == label and r["set"] == kind and r["seed"] == seed]
+                if mine:
+                    counts.append((sum(bool(r["start_line_lap"]) for r in mine), len(mine)))
+            if len(counts) == 1:
+                (lapped, n), = counts
+                row[kind] = f"{lapped}/{n} ({100 * lapped / n:.0f} %)"
+            elif counts:
+                row[kind] = (f"{', '.join(str(c) for c, _ in counts)} of {counts[0][1]} "
+                             f"(mean {np.mean([c for c, _ in counts]):.1f})")
+            else:
+                row[kind] = ""
         out.append(row)
     return out
 
 
 def plot_how_far(tracks: list[str], rows: list[dict], path: Path) -> Path:
-    """One small map per track: how far each policy drove from the start line (a cross: where it
-    left the road, a dot: the start line)."""
+    """One small map per track: how far each policy drove from the start line, every seed (a
+    line to the furthest drive, a cross where each drive that did not lap left the road; a dot:
+    the start line)."""
     labels = [lab for _, _, lab in POLICIES]
     colours = dict(zip(labels, ("tab:orange", "tab:blue", "tab:green"), strict=True))
     cols = min(5, len(tracks))
@@ -160,13 +216,12 @@ def plot_how_far(tracks: list[str], rows: list[dict], path: Path) -> Path:
         ax.plot(*np.vstack([c, c[:1]]).T, color="0.85", lw=3)
         ax.plot(*c[0], "o", color="k", ms=4)
         for j, lab in enumerate(labels):
-            r = next((r for r in rows if r["track"] == t and r["label"] == lab), None)
-            if r is None:
-                continue
-            n = int(np.clip(r["start_line_distance_m"] / 2.0, 1, len(c)))
-            ax.plot(*c[:n].T, color=colours[lab], lw=2.4 - 0.7 * j, label=lab)
-            if not r["start_line_lap"]:
-                ax.plot(*c[n - 1], "x", color=colours[lab], ms=7, mew=2)
+            mine = [r for r in rows if r["track"] == t and r["label"] == lab]
+            for i, r in enumerate(sorted(mine, key=lambda r: -r["start_line_distance_m"])):
+                n = int(np.clip(r["start_line_distance_m"] / 2.0, 1, len(c)))
+                ax.plot(*c[:n].T, color=colours[lab], lw=2.4 - 0.7 * j, label=lab if i == 0 else None)
+                if not r["start_line_lap"]:
+                    ax.plot(*c[n - 1], "x", color=colours[lab], ms=7, mew=2)
         ax.set_aspect("equal")
         ax.set_title(f"{t} ({track.length / 1000:.1f} km)", fontsize=9)
     handles, names = axes.ravel()[0].get_legend_handles_labels()
@@ -177,26 +232,25 @@ def plot_how_far(tracks: list[str], rows: list[dict], path: Path) -> Path:
     return path
 
 
-def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dict], wall: float, quick: bool) -> Path:
-    rows = lap_rows(sets, summaries)
-    multi = summaries["multi-track"]["config"]
+def write_report(out: Path, sets: dict[str, list[str]], runs: dict[tuple[str, int], dict], wall: float,
+                 quick: bool) -> Path:
+    rows = lap_rows(sets, runs)
+    seeds = sorted({s for _, s in runs})
+    multi = runs["multi-track", seeds[0]]["summary"]["config"]
     plots = [plot_how_far(sets["test"], rows, out / "test_tracks_map.png")]
-    for r in rows:
-        r["laps (line, points)"] = f"{'yes' if r['start_line_lap'] else 'no'}, {r['lap_points_lapped']}/{r['lap_points']}"
-        r["failures"] = f"{r['test_failures']}/{r['test_starts']}"
-        r["vs IL"] = (f"{r['paired_mean']:+.0f} [{r['paired_ci95'][0]:+.0f}, {r['paired_ci95'][1]:+.0f}]"
-                      if "vs" in r and r["label"] != POLICIES[0][2] else "")
-        r["line distance (m)"] = r["start_line_distance_m"]
+    pooled = pooled_rows(rows)
     per_track = []
     for kind, tracks in sets.items():
         for t in tracks:
             row = {"set": kind, "track": t}
             for _, _, lab in POLICIES:
-                r = next((r for r in rows if r["track"] == t and r["label"] == lab), None)
-                row[lab] = "" if r is None else ("laps" if r["start_line_lap"] else
-                                                 f"{max(0.0, r['start_line_distance_m']):.0f} m")  # not "-0 m" (rolled back)
+                mine = [r for r in rows if r["track"] == t and r["label"] == lab]
+                row[lab] = " / ".join("laps" if r["start_line_lap"] else f"{max(0.0, r['start_line_distance_m']):.0f} m"
+                                      for r in mine)  # not "-0 m" (rolled back)
             per_track.append(row)
-    timing = {name: s.get("timing_s", {}).get("total", float("nan")) for name, s in summaries.items()}
+    timing = {name: s["summary"].get("timing_s", {}).get("total", float("nan")) for name, s in
+              ((run_name(*k), v) for k, v in runs.items())}
+    per_seed = " / ".join(f"seed {s}" for s in seeds)
     md = ["# One policy for many tracks", "",
           f"Training tracks ({len(sets['training'])}): {', '.join(sets['training'])}.  ",
           f"Validation tracks ({len(sets['validation'])}): {', '.join(sets['validation'])}: the DAgger rounds were chosen "
@@ -205,34 +259,40 @@ def write_report(out: Path, sets: dict[str, list[str]], summaries: dict[str, dic
           "nothing was chosen or tuned on them.", "",
           f"Multi-track run: IL with DAgger (round 0 and {multi['il']['dagger_rounds']} DAgger rounds of "
           f"{multi['il']['labels']:,} labels each, "
-          f"{multi['il']['num_envs']} cars), then DIRL ({multi['rl']['steps']:,} env steps, {multi['rl']['num_envs']} cars), "
-          f"seed {multi['run']['seed']}. Single-track baseline: IL with DAgger on {SINGLE_TRACK} alone, the same IL "
-          "settings." + (" `--quick` budgets and track subsets: a smoke test, not a result." if quick else ""), "",
+          f"{multi['il']['num_envs']} cars), then DIRL ({multi['rl']['steps']:,} env steps, {multi['rl']['num_envs']} cars). "
+          f"Single-track baseline: IL with DAgger on {SINGLE_TRACK} alone, the same IL settings. "
+          f"Seeds {', '.join(map(str, seeds))}: each seed trains both runs afresh (its IL stages, DAgger rounds "
+          "and DIRL)." + (" `--quick` budgets and track subsets: a smoke test, not a result." if quick else ""), "",
           f"Wall time of this command {wall / 60:.1f} min; of each run's last process " + ", ".join(
               f"{k} {v / 60:.1f} min" for k, v in timing.items()) + " (a run that an earlier command finished "
           "or began counts only the process that finished it).", "",
           "## Laps from the start line", "",
           table(shares(rows, sets), ["policy", "training", "validation", "test"]), "",
+          f"Track by track ({per_seed}):", "",
           table(per_track, ["set", "track", *[lab for _, _, lab in POLICIES]]), "",
           "`laps`: the drive from the start line completed a lap; otherwise how far it got before it failed (or the "
           "drive's time ran out: one simulated second per 8 m of track and 60 s more"
           + (f", at most {multi['eval']['lap_seconds']:g} s)." if "lap_seconds" in multi["eval"] else ")."), "",
           "## Every track, by the evaluation protocol", "",
-          table(rows, ["set", "track", "label", "test_return", "vs IL", "failures", "distance_before_failure_m",
-                       "laps (line, points)", "line distance (m)", "avg_speed_kmh"]), "",
-          f"From {multi['eval']['starts']} test starts a track ({multi['eval']['seconds']:g} s each, `evaluate.TEST_SEED`); "
-          "`vs IL`: the paired difference of returns to the multi-track IL policy (mean, bootstrap 95% CI). "
+          table(pooled, ["set", "track", "label", "seeds", "test_return", "vs IL", "failures", "distance_before_failure_m",
+                         "line laps", "point laps", "line distance (m)", "avg_speed_kmh"]), "",
+          f"From {multi['eval']['starts']} test starts a track ({multi['eval']['seconds']:g} s each, `evaluate.TEST_SEED`), "
+          "the same starts for every policy and seed; over the seeds: returns, distances and speeds averaged, failures "
+          "and laps summed. `vs IL`: DIRL's paired difference of returns to the multi-track IL policy of its own seed "
+          "(each start's difference averaged over the seeds, bootstrap 95% CI over the starts). "
           "The single-track baseline is compared with nothing here.", "",
           "## How far each policy got on the test tracks", ""] + [f"![{p.stem}]({p.name})" for p in plots]
     path = out / "generalize.md"
     path.write_text("\n".join(md) + "\n")
-    save_json(out / "generalize.json", {"sets": sets, "rows": rows, "shares": shares(rows, sets), "wall_s": wall})
+    save_json(out / "generalize.json", {"sets": sets, "seeds": seeds, "rows": rows, "pooled": pooled,
+                                        "shares": shares(rows, sets), "wall_s": wall})
     return path
 
 
-def run_generalize(out: Path, quick: bool = False, seed: int = 0, progress: bool = True, ray=None,
+def run_generalize(out: Path, quick: bool = False, seeds=(0,), progress: bool = True, ray=None,
                    threads: int | None = None) -> Path:
-    """The experiment into `out`; `ray` (`distributed.RayOptions`): its runs as Ray tasks."""
+    """The experiment into `out`, one multi-track run and one single-track run for each of
+    `seeds`; `ray` (`distributed.RayOptions`): its runs as Ray tasks."""
     import json
 
     from dirl.learn.distributed import append_runs_section, execute
@@ -240,17 +300,19 @@ def run_generalize(out: Path, quick: bool = False, seed: int = 0, progress: bool
     sets = track_sets(quick)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    cfgs = run_configs(sets, quick, seed, out, progress)
+    cfgs = {run_name(kind, seed): cfg for seed in seeds for kind, cfg in run_configs(sets, quick, seed, out, progress).items()}
     outcomes = execute(study_jobs(cfgs, out), ray, threads=threads, status_dir=out)
-    summaries = {}
-    for name in cfgs:
-        path = out / "runs" / name / "summary.json"
-        if path.is_file():
-            summaries[name] = json.loads(path.read_text())
-    if missing := [n for n in cfgs if n not in summaries]:
+    if missing := [n for n in cfgs if not (out / "runs" / n / "summary.json").is_file()]:
         raise SystemExit(f"generalize: the runs {', '.join(missing)} did not finish (see {out / 'progress.md'}); "
                          f"giving --out {out} again continues them")
-    report = write_report(out, sets, summaries, time.perf_counter() - t0, quick)
+    runs = {}
+    for seed in seeds:
+        for kind in ("multi-track", "single-track"):
+            run_dir = out / "runs" / run_name(kind, seed)
+            evals = json.loads((run_dir / "eval.json").read_text())
+            runs[kind, seed] = {"summary": json.loads((run_dir / "summary.json").read_text()),
+                                "returns": {k: v["test_returns"] for k, v in evals.items()}}
+    report = write_report(out, sets, runs, time.perf_counter() - t0, quick)
     append_runs_section(report, outcomes)
     return report
 
