@@ -142,6 +142,12 @@ def test_generalize_quick_writes_its_report_and_reuses_finished_runs(tmp_path):
         assert p["paired"]["mean"] == pytest.approx(np.mean(p["paired"]["per_seed"]))
         fails = sum(r["test_failures"] for r in report["rows"] if r["track"] == p["track"] and r["label"] == p["label"])
         assert p["failures"] == f"{fails}/{2 * report['rows'][0]['test_starts']}"
+    # By set: every test start of the set's tracks, each start's difference averaged over the seeds.
+    test_diffs = [np.mean([np.subtract(r["test_returns"], q["test_returns"]) for r in report["rows"]
+                           for q in report["rows"] if r["set"] == "test" and r["label"] == "DIRL, multi-track"
+                           and q["label"] == "IL, multi-track" and q["track"] == r["track"] and q["seed"] == r["seed"] == s])
+                  for s in (0, 1)]
+    assert report["by_set"][0]["test"].startswith(f"{np.mean(test_diffs):+,.0f} [")
     multi = json.loads((out / "runs" / "multi-track-s0" / "summary.json").read_text())
     assert multi["config"]["run"]["tracks"] == sets["training"][1:]
     assert multi["config"]["eval"]["selection_tracks"] == sets["validation"]

@@ -174,6 +174,30 @@ def pooled_rows(rows: list[dict]) -> list[dict]:
     return out
 
 
+def set_differences(rows: list[dict], sets: dict[str, list[str]]) -> list[dict]:
+    """Paired differences of returns over every test start of a set, pooled over the seeds
+    (each start's difference averaged over them): DIRL against the multi-track IL of its seed,
+    and that IL against the single-track baseline of its seed, on the tracks both drove."""
+    from dirl.learn.evaluate import pooled_difference
+
+    single, il, dirl_ = (lab for _, _, lab in POLICIES)
+    seeds = sorted({r["seed"] for r in rows})
+    out = []
+    for a, b in ((dirl_, il), (il, single)):
+        row = {"comparison": f"{a} − {b}"}
+        for kind in sets:
+            got = {(r["track"], r["seed"], r["label"]): r["test_returns"] for r in rows if r["set"] == kind}
+            tracks = [t for t in sets[kind] if all((t, s, lab) in got for s in seeds for lab in (a, b))]
+            if tracks:
+                d = pooled_difference([np.concatenate([np.subtract(got[t, s, a], got[t, s, b]) for t in tracks])
+                                       for s in seeds])
+                row[kind] = f"{d['mean']:+,.0f} [{d['ci95'][0]:+,.0f}, {d['ci95'][1]:+,.0f}] ({d['n']} starts)"
+            else:
+                row[kind] = ""
+        out.append(row)
+    return out
+
+
 def shares(rows: list[dict], sets: dict[str, list[str]]) -> list[dict]:
     """Per reported policy and set: how many tracks it laps from the start line, seed by seed
     (and their mean with several seeds)."""
@@ -273,6 +297,11 @@ def write_report(out: Path, sets: dict[str, list[str]], runs: dict[tuple[str, in
           "`laps`: the drive from the start line completed a lap; otherwise how far it got before it failed (or the "
           "drive's time ran out: one simulated second per 8 m of track and 60 s more"
           + (f", at most {multi['eval']['lap_seconds']:g} s)." if "lap_seconds" in multi["eval"] else ")."), "",
+          "## Paired differences by set", "",
+          table(set_differences(rows, sets), ["comparison", *sets]), "",
+          "Returns of the same test starts (each start's difference averaged over the seeds, bootstrap 95% CI over "
+          "the starts of the set's tracks; the single-track baseline was not driven on the training tracks but its "
+          "own).", "",
           "## Every track, by the evaluation protocol", "",
           table(pooled, ["set", "track", "label", "seeds", "test_return", "vs IL", "failures", "distance_before_failure_m",
                          "line laps", "point laps", "line distance (m)", "avg_speed_kmh"]), "",
@@ -285,7 +314,8 @@ def write_report(out: Path, sets: dict[str, list[str]], runs: dict[tuple[str, in
     path = out / "generalize.md"
     path.write_text("\n".join(md) + "\n")
     save_json(out / "generalize.json", {"sets": sets, "seeds": seeds, "rows": rows, "pooled": pooled,
-                                        "shares": shares(rows, sets), "wall_s": wall})
+                                        "shares": shares(rows, sets), "by_set": set_differences(rows, sets),
+                                        "wall_s": wall})
     return path
 
 
