@@ -47,7 +47,7 @@ from dirl.learn.distributed import (
     ray_options,
     reserve_run_dir,
 )
-from dirl.learn.report import plot_learning_curves, read_csv, save_json, table
+from dirl.learn.report import ci_text, plot_learning_curves, read_csv, save_json, table
 
 
 def default_tracks() -> list[str]:
@@ -187,10 +187,6 @@ def paper_jobs(tracks: list[str], seeds: int, quick: bool, out: Path, steps: int
     return jobs
 
 
-def _ci(d: dict) -> str:
-    return f"{d['mean']:+,.0f} [{d['ci95'][0]:+,.0f}, {d['ci95'][1]:+,.0f}]"
-
-
 def compare_runs(runs: dict, tracks: list[str]) -> dict:
     """The protocol's figures of a `paper` study, per track: the IL baseline of each seed and
     every policy's per-seed figures against it."""
@@ -260,7 +256,7 @@ def paper_claims(cmp: dict, tracks: list[str]) -> list[dict]:
         beats.append(pd_["ci95"][0] > 0)
         heads += [float(np.mean(r["headroom"]))] if r["headroom"] else []
         fails_ok.append(sum(r["failures"]) <= sum(r["il_failures"]))
-        parts.append(f"{track_label(t)}: {_ci(pd_)} over {len(r['seeds'])} seed{'s' if len(r['seeds']) > 1 else ''} (per seed "
+        parts.append(f"{track_label(t)}: {ci_text(pd_)} over {len(r['seeds'])} seed{'s' if len(r['seeds']) > 1 else ''} (per seed "
                      + ", ".join(f"{x:+,.0f}" for x in pd_["per_seed"]) + f"); headroom {_mean_sd(r['headroom'])}; "
                      f"failures {sum(r['failures'])} against IL's {sum(r['il_failures'])}")
     claims.append({"claim": "DIRL beats IL from the test starts on every track (paired CI above 0), captures >= 0.5 of "
@@ -367,7 +363,7 @@ def write_experiment_report(out: Path, tracks: list[str], runs: dict, wall: floa
                     same = r["same_reward"]
                     pd_ = paired_difference(e["test_returns"], d["il"]["test_returns"]) if same else None
                     rows.append({"track": track_label(t), "seed": sd, "policy": label, "test return": float(e["test_return"]),
-                                 "against IL": _ci(pd_) if same else "(another reward)", "headroom": headroom_captured(
+                                 "against IL": ci_text(pd_) if same else "(another reward)", "headroom": headroom_captured(
                                      float(e["test_return"]), float(d["il"]["test_return"]),
                                      float(d["reference"]["test_return"])) if d["reference"] and same else float("nan"),
                                  "failures": f"{e['test_failures']}/{e['test_starts']}",
@@ -379,7 +375,7 @@ def write_experiment_report(out: Path, tracks: list[str], runs: dict, wall: floa
         for n, r in cmp[t]["rows"].items():
             pooled.append({"track": track_label(t), "policy": n, "seeds": len(r["seeds"]),
                            "test return (mean ± sd over seeds)": _mean_sd(r["return"], 0),
-                           "against IL, pooled (95% CI)": _ci(r["paired"]) if r["paired"] else "-",
+                           "against IL, pooled (95% CI)": ci_text(r["paired"]) if r["paired"] else "-",
                            "headroom (mean ± sd)": _mean_sd(r["headroom"]),
                            "failures (all seeds)": f"{sum(r['failures'])} (IL {sum(r['il_failures'])})",
                            "line laps": f"{sum(r['line_lap'])}/{len(r['line_lap'])}",
@@ -511,7 +507,7 @@ def run_il_study(tracks: list[str], seeds: int, quick: bool, out: Path,
             pd_ = paired_difference(a.returns, b.returns)
             wins.append({"track": track_label(track), "seed": seed,
                          "completed (DAgger, BC)": f"{int((~a.test.failed).sum())}, {int((~b.test.failed).sum())}",
-                         "DAgger - BC return": _ci(pd_),
+                         "DAgger - BC return": ci_text(pd_),
                          "DAgger completes more": "yes" if (~a.test.failed).sum() > (~b.test.failed).sum() else "no"})
     cols = ["track", "method", "seed", "labels", "selected round", "test return", "test starts completed",
             "distance before failure (m)", "laps (line, points)", "wall (s)"]

@@ -37,7 +37,7 @@ import numpy as np
 
 import dirl
 from dirl.learn.config import QUICK, TrainConfig, from_dict, merge
-from dirl.learn.report import plt, save_json, table
+from dirl.learn.report import ci_text, plt, save_json, table
 
 TRAIN_TRACKS = ("dirl-speedway", "dirl-technical", "dirl-spirals", "g-track-1", "g-track-2", "g-track-3", "street-1",
                 "a-speedway", "alpine-2", "e-track-3", "forza", "wheel-1")
@@ -169,7 +169,7 @@ def pooled_rows(rows: list[dict]) -> list[dict]:
             pairs = [np.subtract(r["test_returns"], base[r["seed"]]["test_returns"]) for r in mine if r["seed"] in base]
             if pairs:
                 row["paired"] = pooled_difference(pairs)
-                row["vs IL"] = f"{row['paired']['mean']:+.0f} [{row['paired']['ci95'][0]:+.0f}, {row['paired']['ci95'][1]:+.0f}]"
+                row["vs IL"] = ci_text(row["paired"])
         out.append(row)
     return out
 
@@ -183,15 +183,15 @@ def set_differences(rows: list[dict], sets: dict[str, list[str]]) -> list[dict]:
     single, il, dirl_ = (lab for _, _, lab in POLICIES)
     seeds = sorted({r["seed"] for r in rows})
     out = []
+    got = {(r["track"], r["seed"], r["label"]): r["test_returns"] for r in rows}
     for a, b in ((dirl_, il), (il, single)):
         row = {"comparison": f"{a} − {b}"}
         for kind in sets:
-            got = {(r["track"], r["seed"], r["label"]): r["test_returns"] for r in rows if r["set"] == kind}
             tracks = [t for t in sets[kind] if all((t, s, lab) in got for s in seeds for lab in (a, b))]
             if tracks:
                 d = pooled_difference([np.concatenate([np.subtract(got[t, s, a], got[t, s, b]) for t in tracks])
                                        for s in seeds])
-                row[kind] = f"{d['mean']:+,.0f} [{d['ci95'][0]:+,.0f}, {d['ci95'][1]:+,.0f}] ({d['n']} starts)"
+                row[kind] = f"{ci_text(d)} ({d['n']} starts)"
             else:
                 row[kind] = ""
         out.append(row)
@@ -262,7 +262,7 @@ def write_report(out: Path, sets: dict[str, list[str]], runs: dict[tuple[str, in
     seeds = sorted({s for _, s in runs})
     multi = runs["multi-track", seeds[0]]["summary"]["config"]
     plots = [plot_how_far(sets["test"], rows, out / "test_tracks_map.png")]
-    pooled = pooled_rows(rows)
+    pooled, lapped, by_set = pooled_rows(rows), shares(rows, sets), set_differences(rows, sets)
     per_track = []
     for kind, tracks in sets.items():
         for t in tracks:
@@ -291,14 +291,14 @@ def write_report(out: Path, sets: dict[str, list[str]], runs: dict[tuple[str, in
               f"{k} {v / 60:.1f} min" for k, v in timing.items()) + " (a run that an earlier command finished "
           "or began counts only the process that finished it).", "",
           "## Laps from the start line", "",
-          table(shares(rows, sets), ["policy", "training", "validation", "test"]), "",
+          table(lapped, ["policy", "training", "validation", "test"]), "",
           f"Track by track ({per_seed}):", "",
           table(per_track, ["set", "track", *[lab for _, _, lab in POLICIES]]), "",
           "`laps`: the drive from the start line completed a lap; otherwise how far it got before it failed (or the "
           "drive's time ran out: one simulated second per 8 m of track and 60 s more"
           + (f", at most {multi['eval']['lap_seconds']:g} s)." if "lap_seconds" in multi["eval"] else ")."), "",
           "## Paired differences by set", "",
-          table(set_differences(rows, sets), ["comparison", *sets]), "",
+          table(by_set, ["comparison", *sets]), "",
           "Returns of the same test starts (each start's difference averaged over the seeds, bootstrap 95% CI over "
           "the starts of the set's tracks; the single-track baseline was not driven on the training tracks but its "
           "own).", "",
@@ -314,8 +314,7 @@ def write_report(out: Path, sets: dict[str, list[str]], runs: dict[tuple[str, in
     path = out / "generalize.md"
     path.write_text("\n".join(md) + "\n")
     save_json(out / "generalize.json", {"sets": sets, "seeds": seeds, "rows": rows, "pooled": pooled,
-                                        "shares": shares(rows, sets), "by_set": set_differences(rows, sets),
-                                        "wall_s": wall})
+                                        "shares": lapped, "by_set": by_set, "wall_s": wall})
     return path
 
 

@@ -206,6 +206,11 @@ def camera_clip(act, track, path: Path, action_repeat: int = 1, image_size=(64, 
     return path
 
 
+def ci_text(d: dict) -> str:
+    """A paired difference (`evaluate.paired_difference`, `pooled_difference`) as "mean [low, high]"."""
+    return f"{d['mean']:+,.0f} [{d['ci95'][0]:+,.0f}, {d['ci95'][1]:+,.0f}]"
+
+
 def _fmt_ci(r: dict) -> str:
     if "paired_mean" not in r:
         return "(baseline)" if "vs" not in r else ""
