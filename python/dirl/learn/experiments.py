@@ -323,7 +323,7 @@ def smoothness_claim(cmp: dict, track: str) -> dict:
         out[key] = paired_difference(a[ok], b[ok]) if ok.sum() >= 2 else None
     v, tp = out["test_speed_curves_kmh"], out["test_abs_trackpos_curves"]
     holds = v is not None and tp is not None and v["ci95"][1] < 0 and tp["ci95"][1] < 0
-    fmt = lambda d, u: "n/a" if d is None else f"{d['mean']:+.{u}f} [{d['ci95'][0]:+.{u}f}, {d['ci95'][1]:+.{u}f}]"  # noqa: E731
+    fmt = lambda d, u: "n/a" if d is None else ci_text(d, u)  # noqa: E731
     return {"claim": "reward (7) drives more carefully in curves (d1 <= 10 m) than (6): slower, nearer the axis",
             "measured": f"DIRL eq7 - eq6 from the test starts, {track_label(track)}: km/h in curves {fmt(v, 1)}, "
                         f"abs(trackPos) in curves {fmt(tp, 3)}",

@@ -206,16 +206,16 @@ def camera_clip(act, track, path: Path, action_repeat: int = 1, image_size=(64, 
     return path
 
 
-def ci_text(d: dict) -> str:
+def ci_text(d: dict, digits: int = 0) -> str:
     """A paired difference (`evaluate.paired_difference`, `pooled_difference`) as "mean [low, high]"."""
-    return f"{d['mean']:+,.0f} [{d['ci95'][0]:+,.0f}, {d['ci95'][1]:+,.0f}]"
+    f = f"+,.{digits}f"
+    return f"{d['mean']:{f}} [{d['ci95'][0]:{f}}, {d['ci95'][1]:{f}}]"
 
 
 def _fmt_ci(r: dict) -> str:
     if "paired_mean" not in r:
         return "(baseline)" if "vs" not in r else ""
-    lo, hi = r["paired_ci95"]
-    return f"{r['paired_mean']:+,.0f} [{lo:+,.0f}, {hi:+,.0f}]"
+    return ci_text({"mean": r["paired_mean"], "ci95": r["paired_ci95"]})
 
 
 def evaluation_rows(track: str, res: dict) -> list[dict]:
