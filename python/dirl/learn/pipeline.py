@@ -305,7 +305,7 @@ def run(cfg: TrainConfig, resume: str = "", *, threads: int | None = None, liste
 
     from dirl.learn.evaluate import net_policy
     from dirl.learn.nets import pick_device
-    from dirl.learn.report import camera_clip, ci_text, write_report
+    from dirl.learn.report import camera_clip, row_ci_text, write_report
 
     torch.set_num_threads(threads or max(1, os.cpu_count() or 1))
     bar = Bar(cfg.run.progress, listener)
@@ -352,7 +352,7 @@ def run(cfg: TrainConfig, resume: str = "", *, threads: int | None = None, liste
     summary = write_report(cfg, run_dir, il_rounds, rl_res, evals, wall, first_lap_test, clip)
     bar.log(f"[dirl] report: {run_dir / 'report.md'}")
     for r in summary["evaluation"]:
-        vs = f", {ci_text({'mean': r['paired_mean'], 'ci95': r['paired_ci95']})} against {r['vs']}" if "vs" in r else ""
+        vs = f", {row_ci_text(r)} against {r['vs']}" if "vs" in r else ""
         bar.log(f"  {r['policy']:>14} on {r['track']}: {cfg.eval.seconds:g} s return {r['test_return']:.0f} from "
                 f"{r['test_starts']} test starts{vs}, {r['test_failures']} failures; laps from the start line: "
                 f"{'yes' if r['start_line_lap'] else 'no'}, from {r['lap_points_lapped']}/{r['lap_points']} points")

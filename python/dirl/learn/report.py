@@ -212,7 +212,9 @@ def ci_text(d: dict, digits: int = 0) -> str:
     return f"{d['mean']:{f}} [{d['ci95'][0]:{f}}, {d['ci95'][1]:{f}}]"
 
 
-def _fmt_ci(r: dict) -> str:
+def row_ci_text(r: dict) -> str:
+    """An evaluation row's paired difference to its baseline (`paired_mean`, `paired_ci95`) by
+    `ci_text`; "(baseline)" for the baseline's row, "" for a row compared with nothing."""
     if "paired_mean" not in r:
         return "(baseline)" if "vs" not in r else ""
     return ci_text({"mean": r["paired_mean"], "ci95": r["paired_ci95"]})
@@ -222,7 +224,7 @@ def evaluation_rows(track: str, res: dict) -> list[dict]:
     """The report's rows of one track's `pipeline.evaluate_stage` result."""
     rows = []
     for r in res["rows"]:
-        rows.append({"track": track, **r, "against baseline": _fmt_ci(r) if r["policy"] != res["baseline"] else "(baseline)",
+        rows.append({"track": track, **r, "against baseline": row_ci_text(r) if r["policy"] != res["baseline"] else "(baseline)",
                      "headroom": r.get("headroom_captured", float("nan")),
                      "failures": f"{r['test_failures']}/{r['test_starts']}",
                      "laps (line, points)": f"{'yes' if r['start_line_lap'] else 'no'}, {r['lap_points_lapped']}/{r['lap_points']}"})
