@@ -90,7 +90,7 @@ def test_dagger_labels_every_training_track(tmp_path):
 
     cfg = from_dict(TrainConfig, {"run": {"algo": "il", "tracks": ["dirl-spirals"], "progress": False},
                                   "il": {"num_envs": 2, "labels": 64, "epochs": 1, "max_updates": 2},
-                                  "eval": {"selection_starts": 1, "seconds": 1.0, "lap_seconds": 1.0}})
+                                  "eval": {"dagger_starts": 1, "seconds": 1.0, "lap_seconds": 1.0}})
     res = run_dagger(cfg, tmp_path, rounds=0)
     assert len(res["actions"]) == 64
     _, meta = load_dataset(tmp_path / "dataset.npz")

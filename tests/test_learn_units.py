@@ -402,7 +402,7 @@ def test_dagger_rounds_accumulate_and_the_kept_net_is_the_round_the_rule_picks(t
     from dirl.learn.dagger import run_dagger
     from dirl.learn.evaluate import selection_score, training_test
 
-    cfg = from_dict(TrainConfig, {"run": {"image_size": [32, 32]}, "eval": {"lap_seconds": 1.2, "selection_starts": 3, "seconds": 1.0},
+    cfg = from_dict(TrainConfig, {"run": {"image_size": [32, 32]}, "eval": {"lap_seconds": 1.2, "dagger_starts": 3, "seconds": 1.0},
                                   "il": {"labels": 24, "dagger_rounds": 2, "epochs": 1, "num_envs": 2}})
     res = run_dagger(cfg, tmp_path)
     rows = res["rounds"]

@@ -129,7 +129,7 @@ def test_a_run_with_an_invalid_option_fails_once_is_reported_and_the_others_comp
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
     base = {"run": {"algo": "il", "track": "dirl-speedway", "out": str(tmp_path / "runs"), "progress": False},
             "il": {"labels": 128, "epochs": 1},
-            "eval": {"lap_seconds": 2.0, "every": 0, "starts": 2, "selection_starts": 2, "seconds": 1.0, "reference": False}}
+            "eval": {"lap_seconds": 2.0, "every": 0, "starts": 2, "selection_starts": 2, "dagger_starts": 2, "seconds": 1.0, "reference": False}}
     good = Job("good", base, reserve_run_dir(base))
     bad_cfg = {**base, "rl": {"batch_size": 0}}
     bad = Job("bad", bad_cfg, str(tmp_path / "runs" / "bad"))

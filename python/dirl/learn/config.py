@@ -130,7 +130,7 @@ class ILConfig:
 class RLConfig:
     """The RL stage: DDPG, DIRL or AMDDPG from images (docs/learning.md has the formulas)."""
 
-    steps: int = 40_000
+    steps: int = 80_000
     """Environment steps (actions), summed over cars."""
     episodes: int = 0
     """Also stop after this many finished training episodes (0: no limit)."""
@@ -192,7 +192,7 @@ class RLConfig:
     """amddpg: sub-policies, trained as one batched computation."""
     max_episode_steps: int = 300
     """Training episodes are truncated after this many actions (12 s at k = 2: with 32 cars and
-    40,000 env steps each car starts about four times, from rest, as every test drive does)."""
+    80,000 env steps each car starts about eight times, from rest, as every test drive does)."""
     random_start: bool = True
     """Training episodes start at random points of the track."""
 
@@ -233,11 +233,14 @@ class EvalConfig:
     seconds: float = TEST_SECONDS
     """Length of every drive from the selection and test starts, in simulated seconds (the
     same for every control rate: 1,200 actions at action repeat 1, 300 at 4)."""
-    selection_starts: int = 16
-    """Test drives during training and DAgger's round tests also drive from this many points
-    of the track (`evaluate.SELECTION_SEED`); the run's RL policy (best.pt) and the DAgger
-    round are chosen on them (fewer failures, then the higher mean return) (0: on the start
-    line's drive alone)."""
+    selection_starts: int = 64
+    """The RL stage's test drives also drive from this many points of the track
+    (`evaluate.SELECTION_SEED`), and the run's RL policy (best.pt) is chosen on them (fewer
+    failures, then the higher mean return; 0: on the start line's drive alone). The reference
+    driver is searched on them too."""
+    dagger_starts: int = 16
+    """DAgger's round tests drive from the first this many selection starts, and the round
+    kept is chosen on them as best.pt is (0: on the start line's drive alone)."""
     starts: int = 32
     """The final evaluation drives each policy from this many test starts (`evaluate.TEST_SEED`,
     the same for every run and never used for a choice), and one lap from the start line and
@@ -268,7 +271,8 @@ class EvalConfig:
     def __post_init__(self):
         _check(self.workers >= 1, "eval.workers", f"must be at least 1, got {self.workers}")
         _check(_finite(self.lap_seconds) and self.lap_seconds > 0, "eval.lap_seconds", f"must be > 0, got {self.lap_seconds}")
-        _check(self.every >= 0 and self.selection_starts >= 0, "eval.every/selection_starts", "must be >= 0")
+        _check(self.every >= 0 and self.selection_starts >= 0 and self.dagger_starts >= 0,
+               "eval.every/selection_starts/dagger_starts", "must be >= 0")
         _check(self.starts >= 2, "eval.starts", f"must be at least 2 (a paired comparison), got {self.starts}")
         _check(_finite(self.seconds) and self.seconds > 0, "eval.seconds", f"must be > 0, got {self.seconds}")
 
@@ -317,7 +321,8 @@ QUICK = {"il": {"labels": 256, "dagger_rounds": 1, "epochs": 2},
          "rl": {"steps": 600, "critic_warmup": 100, "warmup_steps": 100, "buffer_size": 5000, "max_episode_steps": 100,
                 "batch_size": 64,
                 "num_envs": 4},
-         "eval": {"lap_seconds": 12.0, "every": 300, "starts": 2, "selection_starts": 2, "seconds": 2.0}}
+         "eval": {"lap_seconds": 12.0, "every": 300, "starts": 2, "selection_starts": 2, "dagger_starts": 2,
+                  "seconds": 2.0}}
 """`--quick`: the same code on tiny budgets (smoke tests; a run takes about a minute)."""
 
 

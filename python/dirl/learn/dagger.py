@@ -6,9 +6,9 @@ Each later round k lets the current network drive, except that on each step each
 the expert's action with probability beta_k = beta0 * beta_decay ** (k - 1); the expert labels
 every state visited; the new pairs join all earlier ones and the network is retrained on the
 aggregate (warm-started). After each round the net drives from the start line and from the
-selection starts (`evaluate.training_test`, at the labels' 20 ms); the round kept is the best by
-`evaluate.selection_score`: fewer failures from the selection starts, then the higher mean
-return over them. The test starts of the final evaluation play no part in the choice.
+first `eval.dagger_starts` selection starts (`evaluate.training_test`, at the labels' 20 ms); the
+round kept is the best by `evaluate.selection_score`: fewer failures from those starts, then the
+higher mean return over them. The test starts of the final evaluation play no part in the choice.
 
 Affordances (`il.affordances` = w > 0): the features also feed a linear head trained to
 predict `AFFORDANCES` of the labelled state (DeepDriving's "direct perception", Chen et al.
@@ -110,7 +110,7 @@ def run_dagger(cfg: TrainConfig, out_dir: Path | None = None, progress: Progress
         losses = train(net, images, actions, il.epochs, il.max_updates, il.batch_size, il.lr, device, rng,
                        affordances, il.affordances, progress)
         train_s = time.perf_counter() - t0
-        ev = training_test(act, cfg.selection_tracks, reward=run.reward, starts=cfg.eval.selection_starts, seconds=cfg.eval.seconds,
+        ev = training_test(act, cfg.selection_tracks, reward=run.reward, starts=cfg.eval.dagger_starts, seconds=cfg.eval.seconds,
                            line_seconds=cfg.eval.lap_seconds, image_size=run.image_size)
         row = {"round": k, "beta": beta, "labels": len(actions), **cstats, "train_s": train_s, "loss": losses[-1],
                **{f"eval_{key}": v for key, v in ev.items() if key != "trajectory"}}
