@@ -338,14 +338,15 @@ def test_config_every_option_round_trips_through_toml_and_is_in_help(tmp_path):
 
 
 def test_the_main_job_runs_the_defaults_with_its_config_file_over_them():
-    from dirl.learn.config import load_file, read_file, to_dict
+    from dirl.learn.config import read_file, to_dict
 
     root = Path(__file__).resolve().parent.parent
     assert "--config configs/main-job.toml" in (root / "scripts" / "main.sh").read_text()
-    cfg = load_file(root / "configs" / "main-job.toml")  # every key a current option
+    given = read_file(root / "configs" / "main-job.toml")
+    cfg = from_dict(TrainConfig, given)  # every key a current option
     ours, defaults = to_dict(cfg), to_dict(TrainConfig())
     changed = {(s, k) for s in defaults for k in defaults[s] if ours[s][k] != defaults[s][k]}
-    assert changed == {(s, k) for s, sec in read_file(root / "configs" / "main-job.toml").items() for k in sec}
+    assert changed == {(s, k) for s, sec in given.items() for k in sec}
     assert cfg.run.track == "dirl-speedway" and cfg.rl.steps < TrainConfig().rl.steps
 
 
