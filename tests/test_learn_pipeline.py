@@ -372,6 +372,12 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     # IL at its 20 ms and at the run's action repeat (2); the baseline is the better of the two.
     baseline = summary["baseline"]["dirl-speedway"]
     assert set(rows) == {"il", "il@k2", "dirl", "dirl-final", "reference"} and baseline in ("il", "il@k2")
+    # `experiments pool` reads the run folder's figures back: DIRL against the run's IL baseline.
+    from dirl.learn.pool import load_runs, pool
+
+    (pooled,) = pool(load_runs([run])).values()
+    assert pooled["paired"]["mean"] == pytest.approx(rows["dirl"]["paired_mean"])
+    assert pooled["failures"] == rows["dirl"]["test_failures"] and pooled["il_failures"] == rows[baseline]["test_failures"]
     # The evaluations of the policies with a checkpoint file are kept for a resumed run.
     files = sorted(p.name for p in (run / "eval").glob("*.npz"))
     assert files == ["dirl-speedway__dirl.npz", "dirl-speedway__il.npz", "dirl-speedway__il@k2.npz"]

@@ -685,3 +685,71 @@ def test_the_paper_comparison_reads_each_runs_policy_in_new_and_older_run_folder
         row = out["rows"]["dirl"]
         assert row["return"] == [25.0] and row["failures"] == [0] and row["paired"]["mean"] == pytest.approx(10.0), name
         assert out["per_seed"][0]["dirl"]["final"]["test_failures"] == 2, name
+
+
+def _run_folder(root: Path, name: str, rng, *, reward: str = "eq7", algo: str = "dirl", starts: int = 8) -> Path:
+    """A finished run folder's summary.json and eval.json, with random per-start figures."""
+    import json
+
+    run = root / name
+    run.mkdir()
+    ev = {}
+    for policy, shift in (("il", 0.0), ("il@k2", -50.0), (algo, 300.0), (f"{algo}-final", 100.0), ("reference", 900.0)):
+        ret = rng.normal(1000.0 + shift, 200.0, starts)
+        failed = rng.random(starts) < 0.25
+        speed = rng.normal(60.0 - shift / 100, 5.0, starts)
+        speed[0] = np.nan  # a drive that failed before its first curve
+        ev[f"t|{policy}"] = {"test_returns": ret.tolist(), "test_failed": failed.tolist(), "test_return": float(ret.mean()),
+                             "test_failures": int(failed.sum()), "start_line_lap": bool(rng.random() < 0.5),
+                             "lap_points_lapped": int(rng.integers(0, 5)), "test_speed_curves_kmh": speed.tolist(),
+                             "speed_curves_kmh": float(np.nanmean(speed)), "test_abs_trackpos_curves": (speed / 500).tolist(),
+                             "abs_trackpos_curves": float(np.nanmean(speed / 500))}
+    (run / "eval.json").write_text(json.dumps(ev))
+    (run / "summary.json").write_text(json.dumps({"baseline": {"t": "il"}, "config": {"run": {"algo": algo, "reward": reward}}}))
+    return run
+
+
+def test_pooled_runs_average_each_starts_difference_and_pair_a_second_set_run_by_run(tmp_path):
+    from dirl.learn import pool as P
+    from dirl.learn.evaluate import headroom_captured
+
+    rng = np.random.default_rng(0)
+    first = [_run_folder(tmp_path, f"a{i}", rng) for i in range(3)]
+    runs = P.load_runs(first)
+    (p,) = P.pool(runs).values()
+    ev = runs
+    per_start = np.mean([r["policy"]["test_returns"] - r["il"]["test_returns"] for r in ev], axis=0)
+    assert p["paired"]["mean"] == pytest.approx(per_start.mean())
+    assert p["paired"]["ci95"][0] < p["paired"]["mean"] < p["paired"]["ci95"][1]
+    assert p["paired"]["per_seed"] == pytest.approx([np.mean(r["policy"]["test_returns"] - r["il"]["test_returns"]) for r in ev])
+    assert p["headroom"] == pytest.approx([headroom_captured(r["policy"]["test_return"], r["il"]["test_return"],
+                                                             r["reference"]["test_return"]) for r in ev])
+    assert p["failures"] == sum(int(r["policy"]["test_failures"]) for r in ev)
+    assert p["lapping"] == sum(bool(r["policy"]["start_line_lap"]) and r["policy"]["lap_points_lapped"] >= 3 for r in ev)
+    md = P.markdown(P.pool(runs))
+    assert P.ci_text(p["paired"]) in md and "a0" in md
+    # Against a second set with another reward: no return difference (other units); curve speed
+    # per start averaged over the runs where both drives have one.
+    second = [_run_folder(tmp_path, f"b{i}", rng, reward="eq6") for i in range(3)]
+    (v,) = P.against(runs, P.load_runs(second)).values()
+    assert "test_returns" not in v and v["rewards"] == ("eq7", "eq6")
+    other = P.load_runs(second)
+    d = np.stack([a["policy"]["test_speed_curves_kmh"] - b["policy"]["test_speed_curves_kmh"] for a, b in zip(runs, other, strict=True)])
+    assert v["test_speed_curves_kmh"]["mean"] == pytest.approx(np.nanmean(d[:, 1:], axis=0).mean())
+    assert v["test_speed_curves_kmh"]["n"] == 7  # start 0 has no curve speed in any run
+    # What does not pool is refused with the reason.
+    with pytest.raises(ValueError, match="different rewards"):
+        P.pool(runs + other)
+    with pytest.raises(ValueError, match="in pairs"):
+        P.against(runs, other[:2])
+    with pytest.raises(ValueError, match="not a finished dirl.train run folder"):
+        P.load_runs([tmp_path])
+    # The command line: the tables on stdout, pool.md and pool.json with --out; a clear error otherwise.
+    from dirl.learn.experiments import main
+
+    main(["pool", *map(str, first), "--against", *map(str, second), "--out", str(tmp_path / "pooled")])
+    assert "## Against the second set" in (tmp_path / "pooled" / "pool.md").read_text()
+    assert (tmp_path / "pooled" / "pool.json").is_file()
+    for argv in (["pool"], ["pool", str(tmp_path)], ["paper", str(first[0])]):
+        with pytest.raises(SystemExit):
+            main(argv)

@@ -313,6 +313,21 @@ def pooled_difference(diffs: list[np.ndarray]) -> dict:
     return paired_difference(m, np.zeros_like(m)) | {"per_seed": [float(d.mean()) for d in diffs]}
 
 
+def pooled_average(a: list[np.ndarray], b: list[np.ndarray]) -> dict | None:
+    """Per-start differences a - b of several runs from the same starts, averaged over the runs
+    where both are finite (a drive that fails before its first curve has no curve speed), then
+    bootstrapped over the starts; None when fewer than 2 starts have a figure."""
+    d = np.stack([np.asarray(x, np.float64) - np.asarray(y, np.float64) for x, y in zip(a, b, strict=True)])
+    ok = np.isfinite(d)
+    have = ok.any(0)
+    if have.sum() < 2:
+        return None
+    with np.errstate(invalid="ignore"):
+        per_start = np.where(ok, d, 0.0).sum(0)[have] / ok.sum(0)[have]
+    per_run = [float(np.mean(r[k])) if k.any() else float("nan") for r, k in zip(d, ok, strict=True)]
+    return pooled_difference([per_start]) | {"per_seed": per_run}
+
+
 def selection_score(test: dict) -> tuple[int, float]:
     """How checkpoints and DAgger rounds rank (higher is better), from a `training_test`: fewer
     failures from the selection starts, then the higher mean return over them."""

@@ -26,6 +26,11 @@ from the test starts. Writes `il.md`.
 
 `generalize` trains one policy on twelve tracks and tests it on every other torcs-data track
 (`dirl.learn.generalize`). Writes `generalize.md`.
+
+`pool RUN...` pools finished `dirl.train` run folders per track: DIRL against each run's IL
+baseline, headroom, failures, laps and curve speed over the runs (`dirl.learn.pool`), and with
+`--against RUN...` a second set of runs paired with the first run by run. Prints the tables;
+with `--out`, writes `pool.md` and `pool.json` there.
 """
 from __future__ import annotations
 
@@ -308,8 +313,9 @@ def paper_claims(cmp: dict, tracks: list[str]) -> list[dict]:
 
 
 def smoothness_claim(cmp: dict, track: str) -> dict:
-    """eq7 against eq6 (DIRL): speed and |trackPos| in curves, per test start, paired over starts and seeds."""
-    from dirl.learn.evaluate import paired_difference
+    """eq7 against eq6 (DIRL): speed and |trackPos| in curves, each test start's difference
+    averaged over the seeds, bootstrapped over the starts (`evaluate.pooled_average`)."""
+    from dirl.learn.evaluate import pooled_average
 
     per = cmp[track]["per_seed"]
     seeds = [sd for sd, d in per.items() if "dirl" in d and "dirl-eq6" in d]
@@ -317,10 +323,8 @@ def smoothness_claim(cmp: dict, track: str) -> dict:
         return {"claim": "reward (7) drives more carefully in curves than (6)", "measured": "n/a", "holds": "no"}
     out = {}
     for key in ("test_speed_curves_kmh", "test_abs_trackpos_curves"):
-        a = np.concatenate([per[sd]["dirl"]["policy"][key] for sd in seeds])
-        b = np.concatenate([per[sd]["dirl-eq6"]["policy"][key] for sd in seeds])
-        ok = np.isfinite(a) & np.isfinite(b)
-        out[key] = paired_difference(a[ok], b[ok]) if ok.sum() >= 2 else None
+        out[key] = pooled_average([per[sd]["dirl"]["policy"][key] for sd in seeds],
+                                  [per[sd]["dirl-eq6"]["policy"][key] for sd in seeds])
     v, tp = out["test_speed_curves_kmh"], out["test_abs_trackpos_curves"]
     holds = v is not None and tp is not None and v["ci95"][1] < 0 and tp["ci95"][1] < 0
     fmt = lambda d, u: "n/a" if d is None else ci_text(d, u)  # noqa: E731
@@ -539,9 +543,13 @@ def _round_logger(what: str):
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m dirl.experiments", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("experiment", choices=["paper", "il", "generalize", "report"],
+    p.add_argument("experiment", choices=["paper", "il", "generalize", "report", "pool"],
                    help="generalize: one policy for many tracks (dirl.learn.generalize); "
-                   "report: rebuild experiment.md from the runs of the study folder --out")
+                   "report: rebuild experiment.md from the runs of the study folder --out; "
+                   "pool: pool the dirl.train run folders RUN... per track (dirl.learn.pool)")
+    p.add_argument("runs", nargs="*", metavar="RUN", help="pool: dirl.train run folders")
+    p.add_argument("--against", nargs="+", default=[], metavar="RUN",
+                   help="pool: run folders paired with RUN... in order (first - second, start by start)")
     p.add_argument("--quick", action="store_true", help="tiny budgets (a few minutes; CI runs this)")
     p.add_argument("--seeds", type=int, default=3, help="IL seeds per track (paper), seeds (il, generalize)")
     p.add_argument("--first-seed", type=int, default=0, help="paper: the seeds are first-seed .. first-seed + seeds - 1; "
@@ -562,6 +570,18 @@ def main(argv: list[str] | None = None) -> None:
                    "with --ray, the run's --ray-cpus)")
     add_ray_arguments(p)
     a = p.parse_args(argv)
+    if a.experiment == "pool":
+        from dirl.learn.pool import run_pool
+
+        if not a.runs:
+            p.error("pool: name the dirl.train run folders to pool")
+        try:
+            print(run_pool(a.runs, a.against, Path(a.out) if a.out else None))
+        except (ValueError, OSError, KeyError) as e:
+            p.error(f"pool: {e}")
+        return
+    if a.runs or a.against:
+        p.error(f"{a.experiment}: run folders and --against are for pool")
     ray = ray_options(a)
     if ray is not None and a.experiment == "report":
         p.error("report: --ray runs the studies paper, il and generalize (report only reads a study's runs)")
