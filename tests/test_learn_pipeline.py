@@ -647,3 +647,10 @@ def test_experiments_il_quick_compares_dagger_and_bc_from_the_same_test_starts(t
     assert "Paired, DAgger against BC" in md and "(track, seed) pairs" in md
     rows = json.loads((tmp_path / "il.json").read_text())["rows"]
     assert {r["method"] for r in rows} == {"dagger", "bc"} and all(np.isfinite(r["test return"]) for r in rows)
+    # Each stage's evaluation is kept per start beside its il.pt, the figures of its row.
+    from dirl.learn.storage import load_dataset
+
+    for r in rows:
+        arrays, meta = load_dataset(tmp_path / f"dirl-speedway__{r['method']}__0" / "evaluation.npz")
+        assert meta["policy"] == r["method"] and json.loads(meta["key"])["track"] == "dirl-speedway"
+        assert np.mean(arrays[f"test.returns.{meta['horizon']}"]) == pytest.approx(r["test return"])

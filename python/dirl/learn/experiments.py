@@ -434,13 +434,16 @@ def write_experiment_report(out: Path, tracks: list[str], runs: dict, wall: floa
 
 def il_study_run(job: Job, threads: int | None = None, listener=None) -> dict:
     """One run of `il` (a `distributed.Job` function): DAgger or BC (`job.args["method"]`) by
-    `job.config` into `job.run_dir` with its rounds.csv, then its policy from the test starts.
-    A retried run reuses the stage's il.pt when it was written (a stage has no checkpoint
-    before). Returns {"row": the il.md row, "evaluation": the `evaluate.Evaluation`}."""
+    `job.config` into `job.run_dir` with its rounds.csv, then its policy from the test starts
+    (kept per start in evaluation.npz). A retried run reuses the stage's il.pt and its
+    evaluation when they were written (a stage has no checkpoint before). Returns {"row": the il.md row, "evaluation": the `evaluate.Evaluation`}."""
+    import json
+
     from dirl.learn.dagger import run_dagger
-    from dirl.learn.evaluate import evaluate_policy, net_policy
+    from dirl.learn.evaluate import evaluate_policy, load_evaluation, net_policy, save_evaluation
     from dirl.learn.report import write_csv
     from dirl.learn.split import load_il_checkpoint
+    from dirl.learn.storage import recorded_digest
 
     if threads:
         import torch
@@ -455,8 +458,15 @@ def il_study_run(job: Job, threads: int | None = None, listener=None) -> dict:
         log = _round_logger(f"{track_label(cfg.run.track)} {method}")
         res = run_dagger(cfg, run, progress=log if listener is None else lambda st, s: (listener(st, s), log(st, s)))
     write_csv(run / "rounds.csv", res["rounds"])
-    ev = evaluate_policy(net_policy(res["net"]), cfg.run.track, method, reward=cfg.run.reward, starts=cfg.eval.starts,
-                         seconds=cfg.eval.seconds, image_size=cfg.run.image_size, lap_seconds=cfg.eval.lap_seconds)
+    kw = dict(reward=cfg.run.reward, starts=cfg.eval.starts, seconds=cfg.eval.seconds, image_size=cfg.run.image_size,
+              lap_seconds=cfg.eval.lap_seconds)
+    # Kept beside il.pt, per start, for a retried run and for pairing with other runs' policies.
+    key = json.dumps({"track": str(cfg.run.track), "policy": method, "action_repeat": 1,
+                      "weights": recorded_digest(run / "il.pt"), **kw}, sort_keys=True)
+    ev = load_evaluation(run / "evaluation.npz", key)
+    if ev is None:
+        ev = evaluate_policy(net_policy(res["net"]), cfg.run.track, method, **kw)
+        save_evaluation(run / "evaluation.npz", ev, key)
     sm = ev.summary()
     sel = next(r for r in res["rounds"] if r["selected"])
     return {"evaluation": ev, "row": {
