@@ -732,11 +732,17 @@ def test_pooled_runs_average_each_starts_difference_and_pair_a_second_set_run_by
     # per start averaged over the runs where both drives have one.
     second = [_run_folder(tmp_path, f"b{i}", rng, reward="eq6") for i in range(3)]
     (v,) = P.against(runs, P.load_runs(second)).values()
-    assert "test_returns" not in v and v["rewards"] == ("eq7", "eq6")
+    assert v["rewards"] == ("eq7", "eq6")
     other = P.load_runs(second)
-    d = np.stack([a["policy"]["test_speed_curves_kmh"] - b["policy"]["test_speed_curves_kmh"] for a, b in zip(runs, other, strict=True)])
-    assert v["test_speed_curves_kmh"]["mean"] == pytest.approx(np.nanmean(d[:, 1:], axis=0).mean())
-    assert v["test_speed_curves_kmh"]["n"] == 7  # start 0 has no curve speed in any run
+    for which in ("policy", "final"):
+        assert "test_returns" not in v[which]
+        d = np.stack([a[which]["test_speed_curves_kmh"] - b[which]["test_speed_curves_kmh"]
+                      for a, b in zip(runs, other, strict=True)])
+        assert v[which]["test_speed_curves_kmh"]["mean"] == pytest.approx(np.nanmean(d[:, 1:], axis=0).mean())
+        assert v[which]["test_speed_curves_kmh"]["n"] == 7  # start 0 has no curve speed in any run
+    (same,) = P.against(runs, runs[::-1]).values()  # the same reward: the returns compare too
+    assert same["policy"]["test_returns"]["mean"] == pytest.approx(
+        np.mean([a["policy"]["test_returns"] - b["policy"]["test_returns"] for a, b in zip(runs, runs[::-1], strict=True)]))
     # What does not pool is refused with the reason.
     with pytest.raises(ValueError, match="different rewards"):
         P.pool(runs + other)

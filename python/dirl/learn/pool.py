@@ -14,7 +14,7 @@ policy (`rl/best.pt`), its final actor and the reference driver, all from the sa
 
 `--against RUN...` pairs a second set of run folders with the first, run by run in the order
 given (the same track; usually the same IL stage): the per-start differences of the RL policies
-(first - second), pooled the same way, for the return (only where both runs have the same
+(first - second), and of the final actors, pooled the same way, for the return (only where both runs have the same
 reward: the returns of eq6 and eq7 are in different units) and for the speed and abs(trackPos)
 in curves, with the failures of each set.
 """
@@ -31,7 +31,8 @@ from dirl.learn.report import ci_text, save_json, table
 
 def load_runs(run_dirs: list[str | Path]) -> list[dict]:
     """One entry per (run folder, evaluated track): the run's IL baseline, RL policy, final actor
-    and reference driver (their `eval.json` entries, arrays as arrays)."""
+    and reference driver (their `eval.json` entries, arrays as arrays); the track by its name
+    (a track file's stem)."""
     out = []
     for rd in map(Path, run_dirs):
         if not (rd / "summary.json").is_file() or not (rd / "eval.json").is_file():
@@ -46,7 +47,8 @@ def load_runs(run_dirs: list[str | Path]) -> list[dict]:
             got = {name: _entry(ev, track, name) for name in (base, algo, f"{algo}-final", "reference")}
             if got[base] is None or got[algo] is None:
                 raise ValueError(f"{rd}: eval.json has no {base} or {algo} on {track}")
-            out.append({"run": rd.name, "run_dir": str(rd), "track": track, "reward": run["reward"], "algo": algo,
+            # A track file named by another path (../shared/tracks/x.xml, /work/shared/tracks/x.xml) is the same track.
+            out.append({"run": rd.name, "run_dir": str(rd), "track": _label(track), "reward": run["reward"], "algo": algo,
                         "baseline": base, "il": got[base], "policy": got[algo], "final": got[f"{algo}-final"],
                         "reference": got["reference"]})
     return out
@@ -115,27 +117,30 @@ AGAINST_FIELDS = (("test_returns", 0), ("test_speed_curves_kmh", 1), ("test_abs_
 
 def against(first: list[dict], second: list[dict]) -> dict[str, dict]:
     """Per track, the RL policies of `first` against those of `second`, paired run by run and
-    start by start (first - second)."""
+    start by start (first - second); the final actors the same way where both runs have one."""
     if len(first) != len(second):
         raise ValueError(f"--against: {len(second)} run-track pairs against {len(first)}; give as many runs, in pairs")
-    out = {}
     for a, b in zip(first, second, strict=True):
         if a["track"] != b["track"]:
             raise ValueError(f"--against: {a['run']} ({_label(a['track'])}) is paired with {b['run']} ({_label(b['track'])})")
+    out = {}
     for track in dict.fromkeys(r["track"] for r in first):
         pairs = [(a, b) for a, b in zip(first, second, strict=True) if a["track"] == track]
         same = all(a["reward"] == b["reward"] for a, b in pairs)
-        figs = {}
-        for field, _ in AGAINST_FIELDS:
-            if field == "test_returns" and not same:
-                continue
-            if any(field not in a["policy"] or field not in b["policy"] for a, b in pairs):
-                continue
-            figs[field] = pooled_average([a["policy"][field] for a, _ in pairs], [b["policy"][field] for _, b in pairs])
         out[track] = {"pairs": [(a["run"], b["run"]) for a, b in pairs],
-                      "rewards": (pairs[0][0]["reward"], pairs[0][1]["reward"]),
-                      "failures": (sum(int(a["policy"]["test_failures"]) for a, _ in pairs),
-                                   sum(int(b["policy"]["test_failures"]) for _, b in pairs)), **figs}
+                      "rewards": (pairs[0][0]["reward"], pairs[0][1]["reward"])}
+        for which in ("policy", "final"):
+            if any(a[which] is None or b[which] is None for a, b in pairs):
+                out[track][which] = None
+                continue
+            figs = {"failures": (sum(int(a[which]["test_failures"]) for a, _ in pairs),
+                                 sum(int(b[which]["test_failures"]) for _, b in pairs))}
+            for field, _ in AGAINST_FIELDS:
+                if (field == "test_returns" and not same) or any(field not in a[which] or field not in b[which]
+                                                                 for a, b in pairs):
+                    continue
+                figs[field] = pooled_average([a[which][field] for a, _ in pairs], [b[which][field] for _, b in pairs])
+            out[track][which] = figs
     return out
 
 
@@ -171,12 +176,15 @@ def markdown(pooled: dict[str, dict], vs: dict[str, dict] | None = None) -> str:
         out += ["## Against the second set (first - second, paired by run and start)", ""]
         vrows = []
         for track, v in vs.items():
-            row = {"track": _label(track), "rewards": " - ".join(v["rewards"]), "pairs": len(v["pairs"]),
-                   "failures": f"{v['failures'][0]} - {v['failures'][1]}"}
-            for field, digits in AGAINST_FIELDS:
-                name = field.removeprefix("test_").replace("_", " ")
-                row[name] = "-" if v.get(field) is None else ci_text(v[field], digits)
-            vrows.append(row)
+            for which, label in (("policy", "the runs' policies"), ("final", "the final actors")):
+                f = v[which]
+                if f is None:
+                    continue
+                row = {"track": _label(track), "what": label, "rewards": " - ".join(v["rewards"]), "pairs": len(v["pairs"]),
+                       "failures": f"{f['failures'][0]} - {f['failures'][1]}"}
+                for field, digits in AGAINST_FIELDS:
+                    row[field.removeprefix("test_").replace("_", " ")] = "-" if f.get(field) is None else ci_text(f[field], digits)
+                vrows.append(row)
         out += [table(vrows, list(vrows[0])), ""]
     return "\n".join(out)
 
