@@ -14,9 +14,9 @@ policy (`rl/best.pt`), its final actor and the reference driver, all from the sa
 
 `--against RUN...` pairs a second set of run folders with the first, run by run in the order
 given (the same track; usually the same IL stage): the per-start differences of the RL policies
-(first - second), and of the final actors, pooled the same way, for the return (only where both runs have the same
-reward: the returns of eq6 and eq7 are in different units) and for the speed and abs(trackPos)
-in curves, with the failures of each set.
+(first - second), and of the final actors, pooled the same way: the return (only where both
+runs have the same reward: the returns of eq6 and eq7 are in different units), the speed and
+abs(trackPos) in curves, and the failures of each set.
 """
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from dirl.learn.evaluate import headroom_captured, pooled_average, pooled_difference
+from dirl.learn.experiments import track_label as _label
 from dirl.learn.report import ci_text, save_json, table
 
 
@@ -57,10 +58,6 @@ def load_runs(run_dirs: list[str | Path]) -> list[dict]:
 def _entry(ev: dict, track: str, name: str) -> dict | None:
     e = ev.get(f"{track}|{name}")
     return None if e is None else {f: np.asarray(v, np.float64) if isinstance(v, list) else v for f, v in e.items()}
-
-
-def _label(track: str) -> str:
-    return Path(track).stem if track.endswith(".xml") else track
 
 
 def _lapping(e: dict) -> bool:
