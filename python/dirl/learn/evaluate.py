@@ -322,8 +322,7 @@ def pooled_average(a: list[np.ndarray], b: list[np.ndarray]) -> dict | None:
     have = ok.any(0)
     if have.sum() < 2:
         return None
-    with np.errstate(invalid="ignore"):
-        per_start = np.where(ok, d, 0.0).sum(0)[have] / ok.sum(0)[have]
+    per_start = np.where(ok, d, 0.0).sum(0)[have] / ok.sum(0)[have]
     per_run = [float(np.mean(r[k])) if k.any() else float("nan") for r, k in zip(d, ok, strict=True)]
     return pooled_difference([per_start]) | {"per_seed": per_run}
 
@@ -417,6 +416,15 @@ def evaluate_policy(act: Act, track, name: str = "policy", *, action_repeat: int
 
 
 _PER_CAR = tuple(f.name for f in fields(Drives) if f.name not in ("failure", "returns", "trajectories"))
+
+
+def evaluation_key(track, policy: str, action_repeat: int, weights: str, **kw) -> str:
+    """The key `save_evaluation` keeps an evaluation under: the track, the policy's name, its
+    action repeat, the digest of its weights and `evaluate_policy`'s settings `kw`."""
+    import json
+
+    return json.dumps({"track": str(track), "policy": policy, "action_repeat": action_repeat, "weights": weights, **kw},
+                      sort_keys=True)
 
 
 def save_evaluation(path, ev: Evaluation, key: str) -> None:

@@ -436,11 +436,16 @@ def il_study_run(job: Job, threads: int | None = None, listener=None) -> dict:
     """One run of `il` (a `distributed.Job` function): DAgger or BC (`job.args["method"]`) by
     `job.config` into `job.run_dir` with its rounds.csv, then its policy from the test starts
     (kept per start in evaluation.npz). A retried run reuses the stage's il.pt and its
-    evaluation when they were written (a stage has no checkpoint before). Returns {"row": the il.md row, "evaluation": the `evaluate.Evaluation`}."""
-    import json
-
+    evaluation when they were written (a stage has no checkpoint before). Returns {"row": the
+    il.md row, "evaluation": the `evaluate.Evaluation`}."""
     from dirl.learn.dagger import run_dagger
-    from dirl.learn.evaluate import evaluate_policy, load_evaluation, net_policy, save_evaluation
+    from dirl.learn.evaluate import (
+        evaluate_policy,
+        evaluation_key,
+        load_evaluation,
+        net_policy,
+        save_evaluation,
+    )
     from dirl.learn.report import write_csv
     from dirl.learn.split import load_il_checkpoint
     from dirl.learn.storage import recorded_digest
@@ -461,8 +466,7 @@ def il_study_run(job: Job, threads: int | None = None, listener=None) -> dict:
     kw = dict(reward=cfg.run.reward, starts=cfg.eval.starts, seconds=cfg.eval.seconds, image_size=cfg.run.image_size,
               lap_seconds=cfg.eval.lap_seconds)
     # Kept beside il.pt, per start, for a retried run and for pairing with other runs' policies.
-    key = json.dumps({"track": str(cfg.run.track), "policy": method, "action_repeat": 1,
-                      "weights": recorded_digest(run / "il.pt"), **kw}, sort_keys=True)
+    key = evaluation_key(cfg.run.track, method, 1, recorded_digest(run / "il.pt"), **kw)
     ev = load_evaluation(run / "evaluation.npz", key)
     if ev is None:
         ev = evaluate_policy(net_policy(res["net"]), cfg.run.track, method, **kw)

@@ -232,9 +232,13 @@ def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar, cache: Path | Non
     there instead of driven again (a run resumed during its evaluation). With `eval.workers` >
     1 those are driven first, in worker processes (`il_file`: the IL checkpoint a learner's
     policy is built on). Returns track -> {"evals", "rows", "baseline", "reference"}."""
-    import json
-
-    from dirl.learn.evaluate import compare, evaluate_policy, load_evaluation, save_evaluation
+    from dirl.learn.evaluate import (
+        compare,
+        evaluate_policy,
+        evaluation_key,
+        load_evaluation,
+        save_evaluation,
+    )
     from dirl.learn.storage import recorded_digest
     from dirl.learn.yardstick import reference_policy, search_reference
 
@@ -246,9 +250,7 @@ def evaluate_stage(cfg: TrainConfig, policies: dict, bar: Bar, cache: Path | Non
         """Where the evaluation of `name` on `t` is kept, and its key (None: it is not kept)."""
         if not digests.get(name):
             return None, None
-        key = json.dumps({"track": str(t), "policy": name, "action_repeat": k, "weights": digests[name], **kw},
-                         sort_keys=True)
-        return cache / f"{Path(str(t)).name}__{name}.npz", key
+        return cache / f"{Path(str(t)).name}__{name}.npz", evaluation_key(t, name, k, digests[name], **kw)
 
     found = {}  # (track, policy) -> its kept evaluation, read once
     if cfg.eval.workers > 1:

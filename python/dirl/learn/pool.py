@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from dirl.learn.evaluate import headroom_captured, pooled_average, pooled_difference
+from dirl.learn.experiments import load_eval
 from dirl.learn.experiments import track_label as _label
 from dirl.learn.report import ci_text, save_json, table
 
@@ -39,13 +40,13 @@ def load_runs(run_dirs: list[str | Path]) -> list[dict]:
         if not (rd / "summary.json").is_file() or not (rd / "eval.json").is_file():
             raise ValueError(f"{rd}: not a finished dirl.train run folder (no summary.json and eval.json)")
         s = json.loads((rd / "summary.json").read_text())
-        ev = json.loads((rd / "eval.json").read_text())
         run = s["config"]["run"]
         algo = run["algo"]
         if algo == "dagger":
             raise ValueError(f"{rd}: an IL-only run (run.algo dagger) has no RL policy to pool")
         for track, base in s["baseline"].items():
-            got = {name: _entry(ev, track, name) for name in (base, algo, f"{algo}-final", "reference")}
+            ev = load_eval(rd, track)
+            got = {name: ev.get(name) for name in (base, algo, f"{algo}-final", "reference")}
             if got[base] is None or got[algo] is None:
                 raise ValueError(f"{rd}: eval.json has no {base} or {algo} on {track}")
             # A track file named by another path (../shared/tracks/x.xml, /work/shared/tracks/x.xml) is the same track.
@@ -53,11 +54,6 @@ def load_runs(run_dirs: list[str | Path]) -> list[dict]:
                         "baseline": base, "il": got[base], "policy": got[algo], "final": got[f"{algo}-final"],
                         "reference": got["reference"]})
     return out
-
-
-def _entry(ev: dict, track: str, name: str) -> dict | None:
-    e = ev.get(f"{track}|{name}")
-    return None if e is None else {f: np.asarray(v, np.float64) if isinstance(v, list) else v for f, v in e.items()}
 
 
 def _lapping(e: dict) -> bool:
