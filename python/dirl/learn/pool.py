@@ -26,8 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from dirl.learn.evaluate import headroom_captured, pooled_average, pooled_difference
-from dirl.learn.experiments import load_eval
-from dirl.learn.experiments import track_label as _label
+from dirl.learn.experiments import load_eval, track_label
 from dirl.learn.report import ci_text, save_json, table
 
 
@@ -50,7 +49,7 @@ def load_runs(run_dirs: list[str | Path]) -> list[dict]:
             if got[base] is None or got[algo] is None:
                 raise ValueError(f"{rd}: eval.json has no {base} or {algo} on {track}")
             # A track file named by another path (../shared/tracks/x.xml, /work/shared/tracks/x.xml) is the same track.
-            out.append({"run": rd.name, "run_dir": str(rd), "track": _label(track), "reward": run["reward"], "algo": algo,
+            out.append({"run": rd.name, "run_dir": str(rd), "track": track_label(track), "reward": run["reward"], "algo": algo,
                         "baseline": base, "il": got[base], "policy": got[algo], "final": got[f"{algo}-final"],
                         "reference": got["reference"]})
     return out
@@ -66,13 +65,13 @@ def pool(runs: list[dict]) -> dict[str, dict]:
     for track in dict.fromkeys(r["track"] for r in runs):
         rs = [r for r in runs if r["track"] == track]
         if len({r["reward"] for r in rs}) > 1:
-            raise ValueError(f"{_label(track)}: runs with different rewards ({', '.join(sorted({r['reward'] for r in rs}))}) "
+            raise ValueError(f"{track}: runs with different rewards ({', '.join(sorted({r['reward'] for r in rs}))}) "
                              "do not pool (their returns are in different units); give them to --against")
         if len({r["algo"] for r in rs}) > 1:
-            raise ValueError(f"{_label(track)}: runs of different algorithms ({', '.join(sorted({r['algo'] for r in rs}))}) "
+            raise ValueError(f"{track}: runs of different algorithms ({', '.join(sorted({r['algo'] for r in rs}))}) "
                              "do not pool; give them to --against")
         if len({len(r["il"]["test_returns"]) for r in rs}) > 1:
-            raise ValueError(f"{_label(track)}: the runs were evaluated from different numbers of test starts")
+            raise ValueError(f"{track}: the runs were evaluated from different numbers of test starts")
         heads = [headroom_captured(float(r["policy"]["test_return"]), float(r["il"]["test_return"]),
                                    float(r["reference"]["test_return"])) for r in rs if r["reference"] is not None]
         fin = [r for r in rs if r["final"] is not None]
@@ -95,12 +94,12 @@ def pool(runs: list[dict]) -> dict[str, dict]:
             "final_paired": pooled_difference([r["final"]["test_returns"] - r["il"]["test_returns"] for r in fin])
             if fin else None,
             "final_failures": sum(int(r["final"]["test_failures"]) for r in fin),
-            "per_run": [{"run": r["run"], "baseline": r["baseline"], "il_return": float(r["il"]["test_return"]),
-                         "il_failures": int(r["il"]["test_failures"]),
-                         "against_il": float(np.mean(r["policy"]["test_returns"] - r["il"]["test_returns"])),
-                         "failures": int(r["policy"]["test_failures"]), "line_lap": bool(r["policy"]["start_line_lap"]),
-                         "points": int(r["policy"]["lap_points_lapped"])} for r in rs],
         }
+        out[track]["per_run"] = [
+            {"run": r["run"], "baseline": r["baseline"], "il_return": float(r["il"]["test_return"]),
+             "il_failures": int(r["il"]["test_failures"]), "against_il": d,
+             "failures": int(r["policy"]["test_failures"]), "line_lap": bool(r["policy"]["start_line_lap"]),
+             "points": int(r["policy"]["lap_points_lapped"])} for r, d in zip(rs, out[track]["paired"]["per_seed"], strict=True)]
     return out
 
 
@@ -115,7 +114,7 @@ def against(first: list[dict], second: list[dict]) -> dict[str, dict]:
         raise ValueError(f"--against: {len(second)} run-track pairs against {len(first)}; give as many runs, in pairs")
     for a, b in zip(first, second, strict=True):
         if a["track"] != b["track"]:
-            raise ValueError(f"--against: {a['run']} ({_label(a['track'])}) is paired with {b['run']} ({_label(b['track'])})")
+            raise ValueError(f"--against: {a['run']} ({a['track']}) is paired with {b['run']} ({b['track']})")
     out = {}
     for track in dict.fromkeys(r["track"] for r in first):
         pairs = [(a, b) for a, b in zip(first, second, strict=True) if a["track"] == track]
@@ -150,7 +149,7 @@ def markdown(pooled: dict[str, dict], vs: dict[str, dict] | None = None) -> str:
     rows = []
     for track, p in pooled.items():
         rows.append({
-            "track": _label(track), "policy": p["algo"], "reward": p["reward"], "runs": len(p["runs"]),
+            "track": track, "policy": p["algo"], "reward": p["reward"], "runs": len(p["runs"]),
             "IL baseline (failures)": f"{p['il_return']:,.0f} ({p['il_failures']})",
             "reference": f"{p['reference_return']:,.0f}",
             "policy - IL, pooled (95% CI)": ci_text(p["paired"]),
@@ -161,7 +160,7 @@ def markdown(pooled: dict[str, dict], vs: dict[str, dict] | None = None) -> str:
             "the final actor instead (failures)": "-" if p["final_paired"] is None
             else f"{ci_text(p['final_paired'])} ({p['final_failures']})"})
     out = ["## Pooled over the runs", "", table(rows, list(rows[0])), "", "## Per run", ""]
-    per = [{"track": _label(t), **r, "against_il": f"{r['against_il']:+,.0f}", "il_return": f"{r['il_return']:,.0f}",
+    per = [{"track": t, **r, "against_il": f"{r['against_il']:+,.0f}", "il_return": f"{r['il_return']:,.0f}",
             "line_lap": "yes" if r["line_lap"] else "no", "points": f"{r['points']}/4"}
            for t, p in pooled.items() for r in p["per_run"]]
     out += [table(per, list(per[0])), ""]
@@ -173,7 +172,7 @@ def markdown(pooled: dict[str, dict], vs: dict[str, dict] | None = None) -> str:
                 f = v[which]
                 if f is None:
                     continue
-                row = {"track": _label(track), "what": label, "rewards": " - ".join(v["rewards"]), "pairs": len(v["pairs"]),
+                row = {"track": track, "what": label, "rewards": " - ".join(v["rewards"]), "pairs": len(v["pairs"]),
                        "failures": f"{f['failures'][0]} - {f['failures'][1]}"}
                 for field, digits in AGAINST_FIELDS:
                     row[field.removeprefix("test_").replace("_", " ")] = "-" if f.get(field) is None else ci_text(f[field], digits)
