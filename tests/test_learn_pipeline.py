@@ -398,6 +398,25 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     il = ev["dirl-speedway|il"]
     assert len(il["test_returns"]) == 2 and np.mean(il["test_returns"]) == pytest.approx(il["test_return"])
     assert il["test_returns"] == evaluate_policy(net_policy(il_net), "dirl-speedway", starts=2, seconds=2.0).returns.tolist()
+    # `experiments validate`: the same policies from the validation starts (another seed), each
+    # drive kept in eval/ and reused; a run against itself differs by nothing.
+    from dirl.learn import validate as V
+    from dirl.learn.evaluate import VALIDATION_SEED
+
+    (e,) = V.drive_run(run)
+    il1 = evaluate_policy(net_policy(il_net), "dirl-speedway", starts=2, seconds=2.0, seed=VALIDATION_SEED).returns
+    kept_il = run / "eval" / "validation__dirl-speedway__il.npz"
+    assert kept_il.is_file() and il1.tolist() != il["test_returns"]
+    assert e["il"]["returns"].tolist() == il1.tolist() if e["il_rate"] == 1 else e["il"]["returns"].mean() >= il1.mean()
+    mtime = kept_il.stat().st_mtime_ns
+    (v,) = V.validate(V.drive_run(run, il=False), V.drive_run(run, il=False)).values()
+    assert kept_il.stat().st_mtime_ns == mtime and v["paired"]["mean"] == 0 and v["failures"][0] == v["failures"][1]
+    (v,) = V.validate([e]).values()
+    assert v["paired"]["mean"] == pytest.approx(np.mean(e["policy"]["returns"] - e["il"]["returns"]))
+    from dirl.learn.experiments import main as experiments_main
+
+    experiments_main(["validate", str(run), "--out", str(tmp_path / "validated")])
+    assert "From the validation starts" in (tmp_path / "validated" / "validation.md").read_text()
     d, base = ev["dirl-speedway|dirl"], ev[f"dirl-speedway|{baseline}"]
     assert rows["dirl"]["paired_mean"] == pytest.approx(np.mean(np.subtract(d["test_returns"], base["test_returns"])))
     # The run's policy `dirl` is rl/best.pt (the test drive chosen on the selection starts), `dirl-final` latest.pt.

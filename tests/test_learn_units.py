@@ -756,6 +756,6 @@ def test_pooled_runs_average_each_starts_difference_and_pair_a_second_set_run_by
     main(["pool", *map(str, first), "--against", *map(str, second), "--out", str(tmp_path / "pooled")])
     assert "## Against the second set" in (tmp_path / "pooled" / "pool.md").read_text()
     assert (tmp_path / "pooled" / "pool.json").is_file()
-    for argv in (["pool"], ["pool", str(tmp_path)], ["paper", str(first[0])]):
+    for argv in (["pool"], ["pool", str(tmp_path)], ["paper", str(first[0])], ["validate", str(first[0])]):
         with pytest.raises(SystemExit):
             main(argv)

@@ -12,7 +12,8 @@ all call it.
 The protocol: checkpoints and DAgger rounds are chosen on the selection starts
 (`training_test`, `selection_score`, `SELECTION_SEED`); reported figures come from the test
 starts and the lap drives (`evaluate_policy`, `TEST_SEED`, `LAP_POINTS`), compared start by
-start (`compare`, `paired_difference`) and against the reference driver (`headroom_captured`).
+start (`compare`, `paired_difference`) and against the reference driver (`headroom_captured`);
+options are decided on the validation starts (`VALIDATION_SEED`, `dirl.learn.validate`).
 
 A policy is `act(obs, env) -> (N, 3)` actions; `obs` is the VecEnv's observation of all N cars
 (a car that has stopped keeps being stepped, and its figures no longer change). A policy marked
@@ -114,9 +115,11 @@ class Starts:
 
 
 #: Seeds of the start sets: checkpoints and DAgger rounds are chosen on the selection starts,
-#: reported figures come from the test starts.
+#: reported figures come from the test starts, and a change of option is decided on the
+#: validation starts (`python -m dirl.experiments validate`).
 SELECTION_SEED = 1
 TEST_SEED = 0
+VALIDATION_SEED = 2
 #: The fixed full-lap start points, as fractions of the lap (the start line is driven besides).
 LAP_POINTS = (0.125, 0.375, 0.625, 0.875)
 TEST_SECONDS = 24.0

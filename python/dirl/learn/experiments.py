@@ -31,6 +31,10 @@ from the test starts. Writes `il.md`.
 baseline, headroom, failures, laps and curve speed over the runs (`dirl.learn.pool`), and with
 `--against RUN...` a second set of runs paired with the first run by run. Prints the tables;
 with `--out`, writes `pool.md` and `pool.json` there.
+
+`validate RUN... [--against RUN...]` drives the same run folders' policies from the validation
+starts (`evaluate.VALIDATION_SEED`), where a change of option is decided, and pools them the
+same way (`dirl.learn.validate`). Writes `validation.md` and `validation.json` with `--out`.
 """
 from __future__ import annotations
 
@@ -557,13 +561,14 @@ def _round_logger(what: str):
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="python -m dirl.experiments", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("experiment", choices=["paper", "il", "generalize", "report", "pool"],
+    p.add_argument("experiment", choices=["paper", "il", "generalize", "report", "pool", "validate"],
                    help="generalize: one policy for many tracks (dirl.learn.generalize); "
                    "report: rebuild experiment.md from the runs of the study folder --out; "
-                   "pool: pool the dirl.train run folders RUN... per track (dirl.learn.pool)")
-    p.add_argument("runs", nargs="*", metavar="RUN", help="pool: dirl.train run folders")
+                   "pool: pool the dirl.train run folders RUN... per track (dirl.learn.pool); "
+                   "validate: drive them from the validation starts, where an option is decided (dirl.learn.validate)")
+    p.add_argument("runs", nargs="*", metavar="RUN", help="pool, validate: dirl.train run folders")
     p.add_argument("--against", nargs="+", default=[], metavar="RUN",
-                   help="pool: run folders paired with RUN... in order (first - second, start by start)")
+                   help="pool, validate: run folders paired with RUN... in order (first - second, start by start)")
     p.add_argument("--quick", action="store_true", help="tiny budgets (a few minutes; CI runs this)")
     p.add_argument("--seeds", type=int, default=3, help="IL seeds per track (paper), seeds (il, generalize)")
     p.add_argument("--first-seed", type=int, default=0, help="paper: the seeds are first-seed .. first-seed + seeds - 1; "
@@ -584,18 +589,20 @@ def main(argv: list[str] | None = None) -> None:
                    "with --ray, the run's --ray-cpus)")
     add_ray_arguments(p)
     a = p.parse_args(argv)
-    if a.experiment == "pool":
-        from dirl.learn.pool import run_pool
-
+    if a.experiment in ("pool", "validate"):
         if not a.runs:
-            p.error("pool: name the dirl.train run folders to pool")
+            p.error(f"{a.experiment}: name the dirl.train run folders")
+        if a.experiment == "pool":
+            from dirl.learn.pool import run_pool as run_it
+        else:
+            from dirl.learn.validate import run_validate as run_it
         try:
-            print(run_pool(a.runs, a.against, Path(a.out) if a.out else None))
+            print(run_it(a.runs, a.against, Path(a.out) if a.out else None))
         except (ValueError, OSError, KeyError) as e:
-            p.error(f"pool: {e}")
+            p.error(f"{a.experiment}: {e}")
         return
     if a.runs or a.against:
-        p.error(f"{a.experiment}: run folders and --against are for pool")
+        p.error(f"{a.experiment}: run folders and --against are for pool and validate")
     ray = ray_options(a)
     if ray is not None and a.experiment == "report":
         p.error("report: --ray runs the studies paper, il and generalize (report only reads a study's runs)")
