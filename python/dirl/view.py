@@ -60,10 +60,10 @@ POLICIES = ("il", "dirl", "dirl-final")
 def run_policy(run: Path, policy: str):
     """(act, action repeat, track, image size) of a run folder's `policy` (one of POLICIES)."""
     from dirl.learn.config import saved_config
-    from dirl.learn.pipeline import policy_from_files
+    from dirl.learn.pipeline import il_file_for, policy_from_files
 
     cfg = saved_config(run)
-    il_path = Path(cfg.run.il_checkpoint or run / "il" / "il.pt")
+    il_path = il_file_for(cfg, run)
     il_file = il_path if il_path.is_file() else None
     if policy == "il":
         if il_file is None:

@@ -178,14 +178,21 @@ def policy_from_files(cfg: TrainConfig, il_file: Path | None, checkpoint: Path |
     return net_policy(il_net) if checkpoint is None else load_learner(cfg, il_net, checkpoint).policy()
 
 
+def il_file_for(cfg: TrainConfig, run: Path) -> Path:
+    """The IL checkpoint a run's policies are built on: `run.il_checkpoint`, else the run's own il/il.pt."""
+    return Path(cfg.run.il_checkpoint or Path(run) / "il" / "il.pt")
+
+
 def load_run(run: Path, checkpoint: Path | None = None):
-    """A run folder's (learner with the weights of `checkpoint`, default rl/latest.pt; IL net; config), on the CPU."""
+    """A run folder's (learner with the weights of `checkpoint`, default rl/latest.pt; IL net, None
+    for a run without an IL stage; config), on the CPU."""
     from dirl.learn.config import saved_config
     from dirl.learn.split import load_il_checkpoint
 
     cfg = saved_config(run)
     cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, device="cpu"))
-    il_net, _ = load_il_checkpoint(cfg.run.il_checkpoint or run / "il" / "il.pt")
+    il_file = il_file_for(cfg, run)
+    il_net = load_il_checkpoint(il_file)[0] if il_file.is_file() else None
     return load_learner(cfg, il_net, checkpoint or run / "rl" / "latest.pt"), il_net, cfg
 
 
@@ -322,7 +329,7 @@ def run(cfg: TrainConfig, resume: str = "", *, threads: int | None = None, liste
     device = pick_device(cfg.run.device)
     policies, rl_res = {}, None
     k = cfg.rl.action_repeat
-    il_file = Path(cfg.run.il_checkpoint or run_dir / "il" / "il.pt")
+    il_file = il_file_for(cfg, run_dir)
     sources = {}  # policy -> the checkpoint file of its weights
     if il_net is not None and (cfg.eval.il or cfg.run.algo in ("il", "dagger")):
         policies["il"] = (net_policy(il_net.to(device), device), 1)  # the rate of its labels

@@ -23,19 +23,17 @@ Each run's row also gives where its best.pt was taken and its selection figures.
 """
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
 
 from dirl.learn.evaluate import (
     VALIDATION_SEED,
-    Starts,
     actions_in,
     evaluation_key,
+    from_starts,
     net_policy,
     pooled_difference,
-    rollout,
 )
 from dirl.learn.experiments import track_label
 from dirl.learn.report import ci_text, save_json, table
@@ -56,8 +54,7 @@ def _drive(run: Path, track: str, name: str, act, k: int, weights: Path, cfg) ->
     except (CorruptFileError, OSError):
         pass
     h = actions_in(cfg.eval.seconds, k)
-    d = rollout(track, act, Starts.random(cfg.eval.starts, VALIDATION_SEED), steps=h, laps=None, horizons=(h,),
-                reward=cfg.run.reward, action_repeat=k, image_size=tuple(cfg.run.image_size), record=False)
+    d = from_starts(act, track, cfg.eval.starts, VALIDATION_SEED, h, cfg.run.reward, k, tuple(cfg.run.image_size))
     out = {"returns": np.asarray(d.returns[h], np.float64), "failed": np.array([f != "none" for f in d.failure])}
     path.parent.mkdir(parents=True, exist_ok=True)
     save_dataset(path, out, {"key": key})
@@ -68,20 +65,15 @@ def drive_run(run: str | Path, il: bool = True) -> list[dict]:
     """One entry per evaluated track of a finished run folder: its policy's (best.pt) drives
     from the validation starts and, with `il`, its IL baseline's (the better of its two rates
     there), with best.pt's place and selection figures."""
-    from dirl.learn.config import saved_config
-    from dirl.learn.pipeline import load_learner
-    from dirl.learn.split import load_il_checkpoint
+    from dirl.learn.pipeline import il_file_for, load_run
     from dirl.learn.storage import load_checkpoint
 
     run = Path(run)
     best = run / "rl" / "best.pt"
     if not best.is_file():
         raise ValueError(f"{run}: no rl/best.pt; not a finished dirl.train run of an RL algorithm")
-    cfg = saved_config(run)
-    cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, device="cpu"))
-    il_file = Path(cfg.run.il_checkpoint or run / "il" / "il.pt")
-    il_net = load_il_checkpoint(il_file)[0] if il_file.is_file() else None
-    policy, k = load_learner(cfg, il_net, best).policy(), cfg.rl.action_repeat
+    learner, il_net, cfg = load_run(run, best)
+    policy, k, il_file = learner.policy(), cfg.rl.action_repeat, il_file_for(cfg, run)
     ck = load_checkpoint(best)
     chosen = {"env_steps": int(ck["env_steps"]), "selection_return": float(ck["test"]["selection_return"]),
               "selection_failures": int(ck["test"]["selection_failures"])}
