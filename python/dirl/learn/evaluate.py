@@ -451,14 +451,11 @@ def save_evaluation(path, ev: Evaluation, key: str) -> None:
 def load_evaluation(path, key: str) -> Evaluation | None:
     """The evaluation `save_evaluation` wrote to `path` with `key`; None when there is none, it
     was saved with another key or the file is damaged (then it is driven again)."""
-    from dirl.learn.storage import CorruptFileError, load_dataset
+    from dirl.learn.storage import load_keyed
 
-    try:
-        arrays, meta = load_dataset(path)
-    except (CorruptFileError, OSError):
+    if (found := load_keyed(path, key)) is None:
         return None
-    if meta.get("key") != key:
-        return None
+    arrays, meta = found
     parts = {}
     for part in ("test", "laps"):
         ends = np.cumsum(arrays[f"{part}.lengths"])

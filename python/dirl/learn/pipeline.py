@@ -153,16 +153,17 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     return res, interrupted["flag"]
 
 
-def load_learner(cfg: TrainConfig, il_net, checkpoint: Path, device=None):
-    """A learner of `cfg` with the weights of an RL checkpoint (latest.pt, best.pt)."""
+def load_learner(cfg: TrainConfig, il_net, checkpoint: Path | dict, device=None):
+    """A learner of `cfg` with the weights of an RL checkpoint (latest.pt, best.pt), given as its
+    file or as what `storage.load_checkpoint` read from it."""
     import torch
 
     from dirl.learn.rl.learner import Learner
     from dirl.learn.storage import load_checkpoint
 
-    ck = load_checkpoint(checkpoint)
+    ck = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint)
     if ck.get("format") != RL_FORMAT:
-        raise ValueError(f"{checkpoint}: checkpoint format {ck.get('format')!r}, this dirl reads {RL_FORMAT!r}")
+        raise ValueError(f"{'an RL checkpoint' if ck is checkpoint else checkpoint}: checkpoint format {ck.get('format')!r}, this dirl reads {RL_FORMAT!r}")
     learner = Learner(cfg, il_net, device or torch.device("cpu"))
     learner.load_state(ck["learner"])
     return learner
@@ -183,8 +184,8 @@ def il_file_for(cfg: TrainConfig, run: Path) -> Path:
     return Path(cfg.run.il_checkpoint or Path(run) / "il" / "il.pt")
 
 
-def load_run(run: Path, checkpoint: Path | None = None):
-    """A run folder's (learner with the weights of `checkpoint`, default rl/latest.pt; IL net, None
+def load_run(run: Path, checkpoint: Path | dict | None = None):
+    """A run folder's (learner with the weights of `checkpoint` (`load_learner`), default rl/latest.pt; IL net, None
     for a run without an IL stage; config), on the CPU."""
     from dirl.learn.config import saved_config
     from dirl.learn.split import load_il_checkpoint

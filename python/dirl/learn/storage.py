@@ -199,3 +199,13 @@ def load_dataset(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:
     except (ValueError, KeyError, OSError) as e:
         raise CorruptFileError(f"{path}: not a dirl dataset ({e})") from None
     return arrays, meta
+
+
+def load_keyed(path: str | os.PathLike, key: str) -> tuple[dict[str, np.ndarray], dict] | None:
+    """`load_dataset` of a file saved with `meta["key"] == key`; None when there is none, it was
+    saved with another key or it is damaged (the caller then makes it again)."""
+    try:
+        arrays, meta = load_dataset(path)
+    except (CorruptFileError, OSError):
+        return None
+    return (arrays, meta) if meta.get("key") == key else None

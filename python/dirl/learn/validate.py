@@ -41,18 +41,14 @@ from dirl.learn.report import ci_text, save_json, table
 
 def _drive(run: Path, track: str, name: str, act, k: int, weights: Path, cfg) -> dict:
     """One policy's drives from the validation starts of `track`, kept in the run's eval/ folder."""
-    from dirl.learn.storage import CorruptFileError, load_dataset, recorded_digest, save_dataset
+    from dirl.learn.storage import load_keyed, recorded_digest, save_dataset
 
     kw = dict(reward=cfg.run.reward, starts=cfg.eval.starts, seconds=cfg.eval.seconds, image_size=list(cfg.run.image_size),
               seed=VALIDATION_SEED)
     key = evaluation_key(track, name, k, recorded_digest(weights) or "", **kw)
     path = run / "eval" / f"validation__{Path(track).name}__{name}.npz"
-    try:
-        arrays, meta = load_dataset(path)
-        if meta.get("key") == key:
-            return {"returns": arrays["returns"], "failed": arrays["failed"]}
-    except (CorruptFileError, OSError):
-        pass
+    if (found := load_keyed(path, key)) is not None:
+        return {"returns": found[0]["returns"], "failed": found[0]["failed"]}
     h = actions_in(cfg.eval.seconds, k)
     d = from_starts(act, track, cfg.eval.starts, VALIDATION_SEED, h, cfg.run.reward, k, tuple(cfg.run.image_size))
     out = {"returns": np.asarray(d.returns[h], np.float64), "failed": np.array([f != "none" for f in d.failure])}
@@ -72,9 +68,9 @@ def drive_run(run: str | Path, il: bool = True) -> list[dict]:
     best = run / "rl" / "best.pt"
     if not best.is_file():
         raise ValueError(f"{run}: no rl/best.pt; not a finished dirl.train run of an RL algorithm")
-    learner, il_net, cfg = load_run(run, best)
-    policy, k, il_file = learner.policy(), cfg.rl.action_repeat, il_file_for(cfg, run)
     ck = load_checkpoint(best)
+    learner, il_net, cfg = load_run(run, ck)
+    policy, k, il_file = learner.policy(), cfg.rl.action_repeat, il_file_for(cfg, run)
     chosen = {"env_steps": int(ck["env_steps"]), "selection_return": float(ck["test"]["selection_return"]),
               "selection_failures": int(ck["test"]["selection_failures"])}
     out = []
