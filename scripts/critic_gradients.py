@@ -24,7 +24,10 @@ def main() -> None:
     sys.path.insert(0, str(Path(__file__).parent))
     from reward_zones import run_from_command_line
 
-    args, learner, il, cfg = run_from_command_line(__doc__.splitlines()[0], "actions of the drive")
+    def arguments(p):
+        p.add_argument("--steps", type=int, default=300, help="actions of the drive")
+        return lambda a: None if a.steps >= 1 else f"--steps must be at least 1, got {a.steps}"
+    args, learner, il, cfg = run_from_command_line(__doc__.splitlines()[0], arguments)
     agent = learner.agent
     critic = agent.critic.one  # DIRL has one actor-critic pair
     il_act = net_policy(il)

@@ -1,14 +1,17 @@
-"""Where a run's policy earns (and loses) its return: the reward by zone of the track.
+"""Where a run's policy earns (and loses) its return against the reference driver, by zone.
 
-Drives, from the start line and with the run's reward and action repeat, the run's IL policy,
-its final DIRL actor (`<run>/rl/latest.pt`, or `--checkpoint`) and eq7's reference driver
-(`scripts/eq7_reference.py`'s plan: the expert's steering, full throttle on straights, braking
-at 8 m/s^2 to reach 50 km/h where the next curve starts), the same with the IL policy's
-steering (what the speed alone can earn a DIRL actor that keeps it), each for `--steps` actions, and
-prints per zone (straight: d1 > 50 m; approach: 10 < d1 <= 50 m; curve: d1 <= 10 m, d1 as
-the action starts) the actions spent there, the return earned there and the mean speed.
+Drives a run's IL policy (20 ms), its RL policy (`<run>/rl/best.pt`, or `--checkpoint`, at the
+run's action repeat), the track's reference driver (`yardstick.search_reference` on the
+selection starts: the expert's steering with eq7's best speed plan), and that driver's speed
+plan steered by the IL policy's and by the RL policy's own steering (what the speed alone can
+earn a policy that keeps its steering), from the same starts (`--starts`: the validation
+starts by default, `evaluate.VALIDATION_SEED`; never choose an option on the test starts), for
+the run's `eval.seconds` each. Prints each driver's mean return, failures, the headroom it
+captures over IL ((R - R_IL) / (R_reference - R_IL)), its return per eq7 zone (straight: d1 >
+50 m; approach: 10 < d1 <= 50 m; curve: d1 <= 10 m) and its mean speed in curves and on
+straights.
 
-    python scripts/reward_zones.py runs/<run> [--steps 300]
+    python scripts/reward_zones.py runs/<run> [--starts validation|selection|test] [--checkpoint F]
 """
 from __future__ import annotations
 
@@ -18,29 +21,42 @@ from pathlib import Path
 import numpy as np
 
 from dirl.learn.config import TrainConfig, saved_config
-from dirl.learn.evaluate import ZONE_NAMES, Act, Starts, eq7_zones, net_policy, rollout
+from dirl.learn.evaluate import (
+    SELECTION_SEED,
+    TEST_SEED,
+    VALIDATION_SEED,
+    ZONE_NAMES,
+    Act,
+    Starts,
+    actions_in,
+    headroom_captured,
+    net_policy,
+    rollout,
+    zone_stats,
+)
 from dirl.learn.pipeline import load_run
-from dirl.learn.yardstick import plan_with_steering
+from dirl.learn.yardstick import plan_with_steering, reference_policy, search_reference
 
 
-def run_from_command_line(description: str, steps_help: str):
+def run_from_command_line(description: str, add_arguments, checkpoint: str = "latest.pt"):
     """The command line of the scripts that read a DIRL run folder (this one and
-    `critic_gradients.py`): the folder, `--checkpoint` (default `<run>/rl/latest.pt`) and
-    `--steps`. Returns (args, learner, IL net, the run's TrainConfig), all on the CPU."""
+    `critic_gradients.py`): the folder, `--checkpoint` (default `<run>/rl/<checkpoint>`) and
+    what `add_arguments(parser)` adds (it may return an error message for the parsed args).
+    Returns (args, learner, IL net, the run's TrainConfig), all on the CPU."""
     p = argparse.ArgumentParser(description=description)
     p.add_argument("run", type=Path)
-    p.add_argument("--checkpoint", type=Path, default=None, help="default <run>/rl/latest.pt")
-    p.add_argument("--steps", type=int, default=300, help=steps_help)
+    p.add_argument("--checkpoint", type=Path, default=None, help=f"default <run>/rl/{checkpoint}")
+    check = add_arguments(p)
     args = p.parse_args()
-    if args.steps < 1:
-        p.error(f"--steps must be at least 1, got {args.steps}")
+    if check and (error := check(args)):
+        p.error(error)
     try:
         algo = saved_config(args.run).run.algo
     except ValueError as e:
         raise SystemExit(str(e)) from None
     if algo != "dirl":
         raise SystemExit(f"{args.run}: algo {algo}; this reads dirl runs (their IL policy drives)")
-    checkpoint = args.checkpoint or args.run / "rl" / "latest.pt"
+    checkpoint = args.checkpoint or args.run / "rl" / checkpoint
     if not checkpoint.is_file():
         raise SystemExit(f"{checkpoint}: no such checkpoint")
     try:
@@ -50,44 +66,41 @@ def run_from_command_line(description: str, steps_help: str):
     return args, learner, il, cfg
 
 
-def drive(cfg: TrainConfig, act: Act, steps: int) -> dict:
-    """One drive from the start line: its return and failure, and per zone of the state each
-    action starts from (actions, return, mean km/h)."""
-    starts_at = []  # (d1, speedX) as each action starts
+SEEDS = {"validation": VALIDATION_SEED, "selection": SELECTION_SEED, "test": TEST_SEED}
 
-    def recording(obs: dict, env) -> np.ndarray:
-        s, names = obs["sensors"][0], env.sensor_names
-        starts_at.append((s[names.index("d1")], s[names.index("speedX")]))
-        return act(obs, env)
 
-    # Horizons 1..steps: the return after every action, whose differences are the actions' rewards
-    # (bookkeeping quadratic in steps: under a second at 300 actions, ~20 s at 3000).
-    d = rollout(cfg.run.track, recording, Starts.line(), reward=cfg.run.reward, steps=steps,
-                action_repeat=cfg.rl.action_repeat, laps=None, horizons=tuple(range(1, steps + 1)),
-                image_size=cfg.run.image_size, record=False)
-    n = int(d.steps[0])
-    r = np.diff([0.0, *(float(d.returns[h][0]) for h in range(1, n + 1))])
-    d1, v = np.array(starts_at[:n], np.float64).reshape(-1, 2).T
-    out = {"return": float(d.total_return[0]), "failure": "" if d.failure[0] == "none" else d.failure[0]}
-    for name, m in eq7_zones(d1).items():
-        out[name] = (int(m.sum()), r[m].sum(), v[m].mean() if m.any() else float("nan"))
-    return out
+def drive(cfg: TrainConfig, act: Act, action_repeat: int, seed: int) -> dict:
+    """The drives of `act` from `cfg.eval.starts` random starts of `seed`: mean return,
+    failures, mean return per zone and the mean speeds of `evaluate.zone_stats`."""
+    h = actions_in(cfg.eval.seconds, action_repeat)
+    d = rollout(cfg.test_tracks[0], act, Starts.random(cfg.eval.starts, seed), reward=cfg.run.reward, steps=h,
+                action_repeat=action_repeat, laps=None, horizons=(h,), image_size=tuple(cfg.run.image_size))
+    return {"return": float(d.returns[h].mean()), "failures": int(d.failed.sum()),
+            **{z: float(d.zone_returns[:, j].mean()) for j, z in enumerate(ZONE_NAMES)},
+            **zone_stats(np.concatenate(d.trajectories))}
 
 
 def main() -> None:
-    args, learner, il, cfg = run_from_command_line(__doc__.splitlines()[0], "actions of each drive")
-    policies = {
-        "IL": net_policy(il),
-        "DIRL": learner.policy(),
-        "eq7 reference": plan_with_steering(None),
-        "  IL steering": plan_with_steering(net_policy(il)),
-    }
-    print(f"{args.run.name} ({cfg.run.reward}, action repeat {cfg.rl.action_repeat}), first {args.steps} actions")
-    print(f"{'policy':14s} {'return':>9s}  " + "  ".join(f"{z + ' (actions, return, km/h)':>36s}" for z in ZONE_NAMES))
-    for name, act in policies.items():
-        d = drive(cfg, act, args.steps)
-        zones = "  ".join(f"{n:>12d} {r:>12,.0f} {v:>9.1f}" for n, r, v in (d[z] for z in ZONE_NAMES))
-        print(f"{name:14s} {d['return']:>9,.0f}  {zones}{'  FAILED: ' + d['failure'] if d['failure'] else ''}")
+    def arguments(p: argparse.ArgumentParser):
+        p.add_argument("--starts", choices=list(SEEDS), default="validation", help="which set of starts (default validation)")
+    args, learner, il, cfg = run_from_command_line(__doc__.splitlines()[0], arguments, checkpoint="best.pt")
+    k, track = cfg.rl.action_repeat, cfg.test_tracks[0]
+    ref, _ = search_reference(track, cfg.run.reward, max(cfg.eval.selection_starts, 2), cfg.eval.seconds)
+    plan = {"curve_speed": ref["curve_speed"] or 50.0, "decel": ref["decel"] or 8.0}
+    il_act, rl_act = net_policy(il), learner.policy()
+    drivers = {"IL": (il_act, 1), f"RL policy (k = {k})": (rl_act, k), "reference": (reference_policy(ref), 1),
+               "plan, IL steering": (plan_with_steering(il_act, **plan), 1),
+               f"plan, RL steering (k = {k})": (plan_with_steering(rl_act, **plan), k)}
+    rows = {name: drive(cfg, act, rep, SEEDS[args.starts]) for name, (act, rep) in drivers.items()}
+    r_il, r_ref = rows["IL"]["return"], rows["reference"]["return"]
+    print(f"{args.run.name}: {track} ({cfg.run.reward}), {cfg.eval.starts} {args.starts} starts, {cfg.eval.seconds:g} s each; "
+          f"reference {ref}")
+    print(f"{'driver':28s} {'return':>8s} {'fail':>4s} {'headroom':>8s}  " + " ".join(f"{z:>9s}" for z in ZONE_NAMES)
+          + f"  {'km/h curves':>11s} {'straights':>9s}")
+    for name, r in rows.items():
+        print(f"{name:28s} {r['return']:>8,.0f} {r['failures']:>4d} {headroom_captured(r['return'], r_il, r_ref):>8.2f}  "
+              + " ".join(f"{r[z]:>9,.0f}" for z in ZONE_NAMES)
+              + f"  {r['speed_curves_kmh']:>11.1f} {r['speed_straights_kmh']:>9.1f}")
 
 
 if __name__ == "__main__":
