@@ -4,7 +4,8 @@ Drives a run's IL policy (20 ms), its RL policy (`<run>/rl/best.pt`, or `--check
 run's action repeat), the track's reference driver (`yardstick.search_reference` on the
 selection starts: the expert's steering with eq7's best speed plan), and that driver's speed
 plan steered by the IL policy's and by the RL policy's own steering (what the speed alone can
-earn a policy that keeps its steering), from the same starts (`--starts`: the validation
+earn a policy that keeps its steering; where the reference is the expert's own plan, the best
+planned driver of the search), from the same starts (`--starts`: the validation
 starts by default, `evaluate.VALIDATION_SEED`; never choose an option on the test starts), for
 the run's `eval.seconds` each. Prints each driver's mean return, failures, the headroom it
 captures over IL ((R - R_IL) / (R_reference - R_IL)), its return per eq7 zone (straight: d1 >
@@ -27,11 +28,10 @@ from dirl.learn.evaluate import (
     VALIDATION_SEED,
     ZONE_NAMES,
     Act,
-    Starts,
     actions_in,
+    from_starts,
     headroom_captured,
     net_policy,
-    rollout,
     zone_stats,
 )
 from dirl.learn.pipeline import load_run
@@ -73,8 +73,8 @@ def drive(cfg: TrainConfig, act: Act, action_repeat: int, seed: int) -> dict:
     """The drives of `act` from `cfg.eval.starts` random starts of `seed`: mean return,
     failures, mean return per zone and the mean speeds of `evaluate.zone_stats`."""
     h = actions_in(cfg.eval.seconds, action_repeat)
-    d = rollout(cfg.test_tracks[0], act, Starts.random(cfg.eval.starts, seed), reward=cfg.run.reward, steps=h,
-                action_repeat=action_repeat, laps=None, horizons=(h,), image_size=tuple(cfg.run.image_size))
+    d = from_starts(act, cfg.test_tracks[0], cfg.eval.starts, seed, h, cfg.run.reward, action_repeat,
+                    tuple(cfg.run.image_size), record=True)
     return {"return": float(d.returns[h].mean()), "failures": int(d.failed.sum()),
             **{z: float(d.zone_returns[:, j].mean()) for j, z in enumerate(ZONE_NAMES)},
             **zone_stats(np.concatenate(d.trajectories))}
@@ -85,8 +85,14 @@ def main() -> None:
         p.add_argument("--starts", choices=list(SEEDS), default="validation", help="which set of starts (default validation)")
     args, learner, il, cfg = run_from_command_line(__doc__.splitlines()[0], arguments, checkpoint="best.pt")
     k, track = cfg.rl.action_repeat, cfg.test_tracks[0]
-    ref, _ = search_reference(track, cfg.run.reward, max(cfg.eval.selection_starts, 2), cfg.eval.seconds)
-    plan = {"curve_speed": ref["curve_speed"] or 50.0, "decel": ref["decel"] or 8.0}
+    ref, searched = search_reference(track, cfg.run.reward, max(cfg.eval.selection_starts, 2), cfg.eval.seconds)
+    if ref["curve_speed"] is None:  # the expert's own plan won: steer the best planned driver instead
+        best = max((r for r in searched if r["curve_speed"] is not None),
+                   key=lambda r: (-r["selection_failures"], r["selection_return"]))
+        print(f"the reference drives the expert's own speed plan; the plan rows use the best planned driver, {best}")
+    else:
+        best = ref
+    plan = {"curve_speed": best["curve_speed"], "decel": best["decel"]}
     il_act, rl_act = net_policy(il), learner.policy()
     drivers = {"IL": (il_act, 1), f"RL policy (k = {k})": (rl_act, k), "reference": (reference_policy(ref), 1),
                "plan, IL steering": (plan_with_steering(il_act, **plan), 1),

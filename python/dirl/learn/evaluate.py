@@ -280,11 +280,11 @@ def start_line_drive(act: Act, track, reward: str = "eq7", steps: int = 6000, ac
 
 
 def from_starts(act: Act, track, starts: int, seed: int = TEST_SEED, steps: int = 300, reward: str = "eq7",
-                action_repeat: int = 1, image_size=(64, 64)) -> Drives:
+                action_repeat: int = 1, image_size=(64, 64), record: bool = False) -> Drives:
     """`starts` drives of `steps` actions from random points (the same for every policy with
-    this seed), each counted up to its first failure."""
+    this seed), each counted up to its first failure; with `record` also their trajectories."""
     return rollout(track, act, Starts.random(starts, seed), reward=reward, steps=steps, action_repeat=action_repeat,
-                   laps=None, horizons=(steps,), image_size=image_size, record=False)
+                   laps=None, horizons=(steps,), image_size=image_size, record=record)
 
 
 def net_policy(net, device=None) -> Act:
