@@ -20,8 +20,11 @@ const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 const MAX_SIDE: u32 = 4096;
 /// Most views one renderer may be made for.
 pub const MAX_VIEWS: usize = 65_536;
-/// How long one batch may take on the device before we give up.
-const TIMEOUT: Duration = Duration::from_secs(120);
+/// How long one batch may take on the device before we give up: `WAIT_SLICES` waits of
+/// `WAIT_SLICE` each. Counting waits rather than wall time, a process stopped mid-wait (SIGSTOP,
+/// Ctrl-Z, a debugger) uses up one wait however long it stays stopped.
+const WAIT_SLICE: Duration = Duration::from_secs(1);
+const WAIT_SLICES: u32 = 120;
 /// Nominal eye height for the haze of the background ground (m).
 const GROUND_EYE_HEIGHT: f32 = 1.2;
 
@@ -750,9 +753,7 @@ impl BatchRenderer {
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.device
-            .poll(wgpu::PollType::Wait { submission_index: Some(index), timeout: Some(TIMEOUT) })
-            .map_err(|e| readback_err(format!("waiting for the device: {e}")))?;
+        wait_for(&self.device, index).map_err(|e| readback_err(format!("waiting for the device: {e}")))?;
         match rx.try_recv() {
             Ok(Ok(())) => {}
             Ok(Err(e)) => return Err(readback_err(format!("mapping the readback buffer: {e}"))),
@@ -767,6 +768,17 @@ impl BatchRenderer {
             return Err(RenderError::Device { adapter: self.info.clone(), message: e });
         }
         Ok(())
+    }
+}
+
+/// Waits for the submission `index`, in up to `WAIT_SLICES` waits of `WAIT_SLICE`.
+fn wait_for(device: &wgpu::Device, index: wgpu::SubmissionIndex) -> Result<(), wgpu::PollError> {
+    let mut waits = 1;
+    loop {
+        match device.poll(wgpu::PollType::Wait { submission_index: Some(index.clone()), timeout: Some(WAIT_SLICE) }) {
+            Err(wgpu::PollError::Timeout) if waits < WAIT_SLICES => waits += 1,
+            result => return result.map(|_| ()),
+        }
     }
 }
 
