@@ -32,6 +32,7 @@ from dirl.learn.evaluate import (
     from_starts,
     headroom_captured,
     net_policy,
+    selection_score,
     zone_stats,
 )
 from dirl.learn.pipeline import load_run
@@ -87,8 +88,7 @@ def main() -> None:
     k, track = cfg.rl.action_repeat, cfg.test_tracks[0]
     ref, searched = search_reference(track, cfg.run.reward, max(cfg.eval.selection_starts, 2), cfg.eval.seconds)
     if ref["curve_speed"] is None:  # the expert's own plan won: steer the best planned driver instead
-        best = max((r for r in searched if r["curve_speed"] is not None),
-                   key=lambda r: (-r["selection_failures"], r["selection_return"]))
+        best = max((r for r in searched if r["curve_speed"] is not None), key=selection_score)
         print(f"the reference drives the expert's own speed plan; the plan rows use the best planned driver, {best}")
     else:
         best = ref

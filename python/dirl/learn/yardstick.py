@@ -103,7 +103,14 @@ def search_reference(track, reward: str = "eq7", starts: int = 16, seconds: floa
     """The reference driver of `track` and `reward`: the best of `candidates()` by mean return
     over the selection starts (`evaluate.SELECTION_SEED`, `seconds` each, at 20 ms a control
     step; fewer failures first). Returns (its params, one row per candidate)."""
-    from dirl.learn.evaluate import SELECTION_SEED, TEST_SECONDS, Starts, actions_in, rollout
+    from dirl.learn.evaluate import (
+        SELECTION_SEED,
+        TEST_SECONDS,
+        Starts,
+        actions_in,
+        rollout,
+        selection_score,
+    )
 
     h = actions_in(seconds or TEST_SECONDS, 1)
     rows = []
@@ -115,5 +122,5 @@ def search_reference(track, reward: str = "eq7", starts: int = 16, seconds: floa
             sl = slice(j * starts, (j + 1) * starts)
             rows.append({**c, "selection_return": float(d.returns[h][sl].mean()),
                          "selection_failures": int(d.failed[sl].sum())})
-    best = max(rows, key=lambda r: (-r["selection_failures"], r["selection_return"]))
+    best = max(rows, key=selection_score)
     return {k: best[k] for k in ("expert_speed", "curve_speed", "decel")}, rows
