@@ -19,7 +19,10 @@ digest of its weights, and reused. Per track, over the runs:
 - with `--against RUN...`: the policies of RUN... (first) against those of the second set, run
   by run in the order given, start by start (first - second), the same way.
 
-Each run's row also gives where its best.pt was taken and its selection figures.
+A RUN may also name another checkpoint of a run folder, `RUN/rl/latest.pt` (the final actor),
+which then drives in place of its best.pt: `validate RUN/rl/latest.pt --against RUN` decides
+between two ways of choosing a run's policy. Each run's row also gives where its checkpoint was
+taken and its selection figures.
 """
 from __future__ import annotations
 
@@ -57,26 +60,43 @@ def _drive(run: Path, track: str, name: str, act, k: int, weights: Path, cfg) ->
     return out
 
 
+def checkpoint_of(path: str | Path) -> tuple[Path, Path]:
+    """(run folder, RL checkpoint) of a `validate` argument: a run folder (its rl/best.pt, the
+    run's policy) or an RL checkpoint file in a run folder's rl/ (rl/latest.pt: the final actor)."""
+    path = Path(path)
+    if path.suffix == ".pt":
+        if not path.is_file():
+            raise ValueError(f"{path}: no such checkpoint")
+        if path.parent.name != "rl" or not (path.parent.parent / "config.toml").is_file():
+            raise ValueError(f"{path}: not a checkpoint in a dirl.train run folder's rl/")
+        return path.parent.parent, path
+    if not (path / "rl" / "best.pt").is_file():
+        raise ValueError(f"{path}: no rl/best.pt; not a finished dirl.train run of an RL algorithm")
+    return path, path / "rl" / "best.pt"
+
+
 def drive_run(run: str | Path, il: bool = True) -> list[dict]:
-    """One entry per evaluated track of a finished run folder: its policy's (best.pt) drives
-    from the validation starts and, with `il`, its IL baseline's (the better of its two rates
-    there), with best.pt's place and selection figures."""
+    """One entry per evaluated track of a finished run folder: its policy's (best.pt; or the
+    checkpoint named, `checkpoint_of`) drives from the validation starts and, with `il`, its IL
+    baseline's (the better of its two rates there), with the checkpoint's place and selection
+    figures."""
     from dirl.learn.pipeline import il_file_for, load_run
     from dirl.learn.storage import load_checkpoint
 
-    run = Path(run)
-    best = run / "rl" / "best.pt"
-    if not best.is_file():
-        raise ValueError(f"{run}: no rl/best.pt; not a finished dirl.train run of an RL algorithm")
-    ck = load_checkpoint(best)
+    run, file = checkpoint_of(run)
+    ck = load_checkpoint(file)
     learner, il_net, cfg = load_run(run, ck)
     policy, k, il_file = learner.policy(), cfg.rl.action_repeat, il_file_for(cfg, run)
-    chosen = {"env_steps": int(ck["env_steps"]), "selection_return": float(ck["test"]["selection_return"]),
-              "selection_failures": int(ck["test"]["selection_failures"])}
+    # best.pt keeps its test drive; another checkpoint taken at a test drive (latest.pt after the last) finds it in its tests.
+    test = ck.get("test") or next((t for t in ck["tests"] if t["env_steps"] == ck["env_steps"]), None)
+    chosen = {"env_steps": int(ck["env_steps"]), "selection_return": float(test["selection_return"]) if test else float("nan"),
+              "selection_failures": int(test["selection_failures"]) if test else -1}
+    name = cfg.run.algo if file.name == "best.pt" else f"{cfg.run.algo}@{file.stem}"
     out = []
     for track in cfg.test_tracks:
-        entry = {"run": run.name, "track": track_label(track), "algo": cfg.run.algo, "reward": cfg.run.reward,
-                 "policy": _drive(run, track, cfg.run.algo, policy, k, best, cfg), "best": chosen, "il": None}
+        entry = {"run": run.name if file.name == "best.pt" else f"{run.name}/{file.stem}", "track": track_label(track),
+                 "algo": cfg.run.algo, "reward": cfg.run.reward,
+                 "policy": _drive(run, track, name, policy, k, file, cfg), "best": chosen, "il": None}
         if il and il_net is not None:
             rates = dict.fromkeys((1, k) if cfg.eval.il_at_k else (1,))
             ils = {r: _drive(run, track, "il" if r == 1 else f"il@k{r}", net_policy(il_net), r, il_file, cfg) for r in rates}
@@ -129,7 +149,7 @@ def markdown(res: dict[str, dict]) -> str:
             per.append({"track": track, "run": r["run"], "against": "IL" if v["against"] is None else v["against"][i],
                         "return (failures)": f"{r['return']:,.0f} ({r['failures']})",
                         "the other's (failures)": f"{r['vs_return']:,.0f} ({r['vs_failures']})",
-                        "difference": f"{r['difference']:+,.0f}", "best.pt at": f"{r['env_steps']:,}",
+                        "difference": f"{r['difference']:+,.0f}", "taken at": f"{r['env_steps']:,}",
                         "its selection return (failures)": f"{r['selection_return']:,.0f} ({r['selection_failures']})"})
     return "\n".join(["## From the validation starts, pooled over the runs", "", table(rows, list(rows[0])), "",
                       "## Per run", "", table(per, list(per[0])), ""])
