@@ -413,6 +413,12 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     assert kept_il.stat().st_mtime_ns == mtime and v["paired"]["mean"] == 0 and v["failures"][0] == v["failures"][1]
     (v,) = V.validate([e]).values()
     assert v["paired"]["mean"] == pytest.approx(np.mean(e["policy"]["returns"] - e["il"]["returns"]))
+    # A checkpoint named in place of the run: latest.pt drives as the final actor, kept apart from best.pt's drives.
+    (last,) = V.drive_run(run / "rl" / "latest.pt", il=False)
+    assert (run / "eval" / "validation__dirl-speedway__dirl@latest.npz").is_file()
+    assert last["best"]["env_steps"] == tests[-1]["env_steps"] and last["best"]["selection_return"] == tests[-1]["selection_return"]
+    with pytest.raises(ValueError, match="not a checkpoint in a dirl.train run folder"):
+        V.drive_run(run / "il" / "il.pt")
     from dirl.learn.experiments import main as experiments_main
 
     experiments_main(["validate", str(run), "--out", str(tmp_path / "validated")])
@@ -421,7 +427,7 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     assert rows["dirl"]["paired_mean"] == pytest.approx(np.mean(np.subtract(d["test_returns"], base["test_returns"])))
     # The run's policy `dirl` is rl/best.pt (the test drive chosen on the selection starts), `dirl-final` latest.pt.
     from dirl.learn.config import saved_config
-    from dirl.learn.evaluate import selection_score
+    from dirl.learn.evaluate import checkpoint_score
     from dirl.learn.pipeline import load_learner
     from dirl.learn.storage import load_checkpoint
 
@@ -431,7 +437,7 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
         again = evaluate_policy(act, "dirl-speedway", action_repeat=2, starts=2, seconds=2.0).returns.tolist()
         assert again == ev[f"dirl-speedway|{name}"]["test_returns"], name
     kept = load_checkpoint(run / "rl" / "best.pt")["test"]
-    assert max(tests, key=selection_score)["selection_return"] == kept["selection_return"]
+    assert max(tests, key=checkpoint_score)["selection_return"] == kept["selection_return"]
     assert "The run's policy `dirl` (rl/best.pt)" in (run / "report.md").read_text()
     assert sum(il[f"test_return_{z}"] for z in ZONE_NAMES) == pytest.approx(il["test_return"])
     assert "## Where the return is earned" in (run / "report.md").read_text()

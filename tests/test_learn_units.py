@@ -380,13 +380,16 @@ def test_dagger_beta_schedule_is_as_documented():
     assert [beta_for_round(0.5, 0.5, k) for k in range(4)] == [1.0, 0.5, 0.25, 0.125]
 
 
-def test_checkpoints_and_rounds_rank_by_selection_failures_then_selection_return():
-    from dirl.learn.evaluate import selection_score
+def test_rounds_rank_by_selection_failures_first_and_checkpoints_by_selection_return_alone():
+    from dirl.learn.evaluate import checkpoint_score, selection_score
 
     tests = [{"selection_failures": 1, "selection_return": 9e4}, {"selection_failures": 0, "selection_return": 5e4},
              {"selection_failures": 0, "selection_return": 6e4}, {"selection_failures": 2, "selection_return": 1e5}]
     assert max(range(4), key=lambda i: selection_score(tests[i])) == 2
     assert max(range(2), key=lambda i: selection_score(tests[i])) == 1
+    # An RL checkpoint that fails from one start more but earns more over all of them is kept.
+    assert max(range(4), key=lambda i: checkpoint_score(tests[i])) == 3
+    assert max(range(3), key=lambda i: checkpoint_score(tests[i])) == 0
 
 
 def test_dagger_labels_are_the_experts_actions_on_the_states_the_mixture_led_to():

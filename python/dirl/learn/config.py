@@ -235,12 +235,13 @@ class EvalConfig:
     same for every control rate: 1,200 actions at action repeat 1, 300 at 4)."""
     selection_starts: int = 64
     """The RL stage's test drives also drive from this many points of the track
-    (`evaluate.SELECTION_SEED`), and the run's RL policy (best.pt) is chosen on them (fewer
-    failures, then the higher mean return; 0: on the start line's drive alone). The reference
-    driver is searched on them too."""
+    (`evaluate.SELECTION_SEED`), and the run's RL policy (best.pt) is chosen on them (the
+    highest mean return; 0: on the start line's drive alone). The reference driver is searched
+    on them too."""
     dagger_starts: int = 16
     """DAgger's round tests drive from the first this many selection starts, and the round
-    kept is chosen on them as best.pt is (0: on the start line's drive alone)."""
+    kept is chosen on them (fewer failures, then the higher mean return; 0: on the start line's
+    drive alone)."""
     starts: int = 32
     """The final evaluation drives each policy from this many test starts (`evaluate.TEST_SEED`,
     the same for every run and never used for a choice), and one lap from the start line and

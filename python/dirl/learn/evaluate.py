@@ -10,7 +10,7 @@ evaluation, the reference drivers (`dirl.learn.yardstick`), the experiments and 
 all call it.
 
 The protocol: checkpoints and DAgger rounds are chosen on the selection starts
-(`training_test`, `selection_score`, `SELECTION_SEED`); reported figures come from the test
+(`training_test`, `checkpoint_score`, `selection_score`, `SELECTION_SEED`); reported figures come from the test
 starts and the lap drives (`evaluate_policy`, `TEST_SEED`, `LAP_POINTS`), compared start by
 start (`compare`, `paired_difference`) and against the reference driver (`headroom_captured`);
 options are decided on the validation starts (`VALIDATION_SEED`, `dirl.learn.validate`).
@@ -331,9 +331,18 @@ def pooled_average(a: list[np.ndarray], b: list[np.ndarray]) -> dict | None:
 
 
 def selection_score(test: dict) -> tuple[int, float]:
-    """How checkpoints and DAgger rounds rank (higher is better), from a `training_test`: fewer
-    failures from the selection starts, then the higher mean return over them."""
+    """How DAgger rounds and the reference drivers rank (higher is better), from a
+    `training_test`: fewer failures from the selection starts, then the higher mean return over them."""
     return (-int(test["selection_failures"]), float(test["selection_return"]))
+
+
+def checkpoint_score(test: dict) -> float:
+    """How the RL stage's test drives rank for rl/best.pt (higher is better), from a
+    `training_test`: the mean return over the selection starts alone. A failure counts through
+    what it forfeits (the penalty, and no reward after it), not before every other figure: ranked
+    failures first, a run could keep its IL actor for one failure of 64 (docs/history.md,
+    "best.pt by the selection return alone")."""
+    return float(test["selection_return"])
 
 
 def training_test(act: Act, tracks, *, reward: str = "eq7", action_repeat: int = 1, starts: int = 16,

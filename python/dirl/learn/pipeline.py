@@ -78,7 +78,7 @@ def drive_test(cfg: TrainConfig, policy) -> dict:
 
 def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
     import dirl
-    from dirl.learn.evaluate import selection_score
+    from dirl.learn.evaluate import checkpoint_score
     from dirl.learn.report import write_csv
     from dirl.learn.rl.loop import Hooks, make_state, train_rl
     from dirl.learn.storage import load_generation, save_checkpoint, save_generation
@@ -100,7 +100,7 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
         tb = SummaryWriter(str(run / "tb"))
     except Exception as e:  # tensorboard missing: CSV logs only
         bar.log(f"[rl] no TensorBoard logs ({e})")
-    best = [max((selection_score(t) for t in st.tests), default=None)]
+    best = [max((checkpoint_score(t) for t in st.tests), default=None)]
 
     def state_dict() -> dict:
         col = st.collector
@@ -112,11 +112,11 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
         save_generation(rl, state_dict(), st.ring.save)
 
     def evaluate(learner) -> dict:
-        """A greedy test drive; the best so far on the selection starts is kept in best.pt
-        (learner's thread: the weights are those tested)."""
+        """A greedy test drive; the best so far on the selection starts (`checkpoint_score`) is
+        kept in best.pt (learner's thread: the weights are those tested)."""
         ev = {k: v for k, v in drive_test(cfg, learner.policy()).items() if k != "trajectory"}
-        if best[0] is None or selection_score(ev) > best[0]:
-            best[0] = selection_score(ev)
+        if best[0] is None or checkpoint_score(ev) > best[0]:
+            best[0] = checkpoint_score(ev)
             save_checkpoint(rl / "best.pt", {**state_dict(), "test": ev})
         bar("test", {"env_steps": st.collector.steps, "episodes": len(st.collector.episodes), **ev})
         return ev

@@ -299,17 +299,17 @@ def write_report(cfg, run: Path, il_rounds, rl_res, evals, wall: dict, first_lap
                "The round kept is the one with the fewest failures from the selection starts, then the higher mean "
                "return over them (`evaluate.selection_score`).", ""]
     if rl_res:
-        from dirl.learn.evaluate import selection_score
+        from dirl.learn.evaluate import checkpoint_score
 
         fl = first_lap_test(rl_res["evals"])
-        sel = max(rl_res["evals"], key=selection_score, default=None)  # the test drive best.pt keeps
+        sel = max(rl_res["evals"], key=checkpoint_score, default=None)  # the test drive best.pt keeps
         md += [f"RL: {rl_res['env_steps']} env steps, {len(rl_res['episodes'])} episodes, {rl_res['num_updates']} updates, "
                f"{rl_res['env_steps_per_s']:.0f} env steps/s including learning (test drives excluded, "
                f"{rl_res['eval_s']:.0f} s). First completed lap of a greedy test drive from the start line: "
                + (f"after {fl['episodes']} training episodes ({fl['env_steps']} env steps)." if fl else "none."), "",
                "## Greedy test drives during training", "",
                f"From the start line and from {cfg.eval.selection_starts} selection starts. The run's policy `{algo}` "
-               "(rl/best.pt) is the test with the fewest selection failures, then the highest selection return"
+               "(rl/best.pt) is the test with the highest selection return (failures count through it)"
                + (f": the one after {sel['env_steps']} env steps" if sel else "")
                + f"; `{algo}-final` is the actor at the end of training.", "",
                table(rl_res["evals"], ["env_steps", "episodes", "selection_return", "selection_failures", "distance_m",
