@@ -419,6 +419,12 @@ def test_train_quick_writes_a_complete_run_folder(tmp_path):
     assert last["best"]["env_steps"] == tests[-1]["env_steps"] and last["best"]["selection_return"] == tests[-1]["selection_return"]
     with pytest.raises(ValueError, match="not a checkpoint in a dirl.train run folder"):
         V.drive_run(run / "il" / "il.pt")
+    # Every test drive's weights are kept (rl/tests/<test>.pt); the first is the IL actor's, so it drives as IL does at k = 2.
+    assert sorted(int(p.stem) for p in (run / "rl" / "tests").glob("*.pt")) == list(range(len(tests)))
+    (first,) = V.drive_run(run / "rl" / "tests" / "0.pt", il=False)
+    assert first["best"]["selection_return"] == tests[0]["selection_return"]
+    il_k2 = evaluate_policy(net_policy(il_net), "dirl-speedway", action_repeat=2, starts=2, seconds=2.0, seed=VALIDATION_SEED)
+    assert first["policy"]["returns"].tolist() == il_k2.returns.tolist()
     from dirl.learn.experiments import main as experiments_main
 
     experiments_main(["validate", str(run), "--out", str(tmp_path / "validated")])

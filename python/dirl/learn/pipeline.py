@@ -10,7 +10,10 @@ network with DAgger, split it, fine-tune with DDPG (DIRL), evaluate, and write a
     il/                  dataset.npz (images, expert actions, metadata), il.pt, dagger.csv
     rl/                  episodes.csv, updates.csv, latest.pt + replay.bin (and the generation
                          before them: previous.pt + replay.previous.bin), best.pt (the run's
-                         policy: the test drive chosen on the selection starts), tests.csv
+                         policy: the test drive chosen on the selection starts), tests.csv,
+                         tests/<test>.pt (the weights of every test drive, numbered as
+                         tests.csv's `test`: `experiments validate` drives any of them, so a
+                         way of choosing best.pt can be studied after the run)
     tb/                  TensorBoard scalars
     eval/                each policy's evaluation on each track (<track>__<policy>.npz), kept
                          so that a run resumed during its evaluation drives only what is missing
@@ -115,6 +118,8 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
         """A greedy test drive; the best so far on the selection starts (`checkpoint_score`) is
         kept in best.pt (learner's thread: the weights are those tested)."""
         ev = {k: v for k, v in drive_test(cfg, learner.policy()).items() if k != "trajectory"}
+        save_checkpoint(rl / "tests" / f"{len(st.tests)}.pt", {"format": RL_FORMAT, "algo": cfg.run.algo,
+                        "learner": learner.state(), "env_steps": st.collector.steps, "tests": [], "test": ev})
         if best[0] is None or checkpoint_score(ev) > best[0]:
             best[0] = checkpoint_score(ev)
             save_checkpoint(rl / "best.pt", {**state_dict(), "test": ev})

@@ -19,8 +19,9 @@ digest of its weights, and reused. Per track, over the runs:
 - with `--against RUN...`: the policies of RUN... (first) against those of the second set, run
   by run in the order given, start by start (first - second), the same way.
 
-A RUN may also name another checkpoint of a run folder, `RUN/rl/latest.pt` (the final actor),
-which then drives in place of its best.pt: `validate RUN/rl/latest.pt --against RUN` decides
+A RUN may also name another checkpoint of a run folder, `RUN/rl/latest.pt` (the final actor)
+or `RUN/rl/tests/<test>.pt` (the weights of test drive <test> of its tests.csv), which then drives in place
+of its best.pt: `validate RUN/rl/latest.pt --against RUN` decides
 between two ways of choosing a run's policy. Each run's row also gives where its checkpoint was
 taken and its selection figures.
 """
@@ -62,14 +63,16 @@ def _drive(run: Path, track: str, name: str, act, k: int, weights: Path, cfg) ->
 
 def checkpoint_of(path: str | Path) -> tuple[Path, Path]:
     """(run folder, RL checkpoint) of a `validate` argument: a run folder (its rl/best.pt, the
-    run's policy) or an RL checkpoint file in a run folder's rl/ (rl/latest.pt: the final actor)."""
+    run's policy) or an RL checkpoint file of a run folder (rl/latest.pt: the final actor;
+    rl/tests/<test>.pt: the weights of test drive <test> of tests.csv)."""
     path = Path(path)
     if path.suffix == ".pt":
         if not path.is_file():
             raise ValueError(f"{path}: no such checkpoint")
-        if path.parent.name != "rl" or not (path.parent.parent / "config.toml").is_file():
-            raise ValueError(f"{path}: not a checkpoint in a dirl.train run folder's rl/")
-        return path.parent.parent, path
+        run = path.parent.parent.parent if path.parent.name == "tests" else path.parent.parent
+        if path.parent.name not in ("rl", "tests") or not (run / "config.toml").is_file():
+            raise ValueError(f"{path}: not a checkpoint in a dirl.train run folder's rl/ or rl/tests/")
+        return run, path
     if not (path / "rl" / "best.pt").is_file():
         raise ValueError(f"{path}: no rl/best.pt; not a finished dirl.train run of an RL algorithm")
     return path, path / "rl" / "best.pt"
