@@ -34,8 +34,8 @@ with `--out`, writes `pool.md` and `pool.json` there.
 
 `validate RUN... [--against RUN...]` drives the same run folders' policies from the validation
 starts (`evaluate.VALIDATION_SEED`), where a change of option is decided, and pools them the
-same way (`dirl.learn.validate`); a RUN given as `RUN/rl/latest.pt` drives that checkpoint
-instead of the run's best.pt. Writes `validation.md` and `validation.json` with `--out`.
+same way (`dirl.learn.validate`); a RUN given as `RUN/rl/latest.pt` or `RUN/rl/tests/<test>.pt`
+drives that checkpoint instead of the run's best.pt. Writes `validation.md` and `validation.json` with `--out`.
 """
 from __future__ import annotations
 
@@ -568,7 +568,7 @@ def main(argv: list[str] | None = None) -> None:
                    "pool: pool the dirl.train run folders RUN... per track (dirl.learn.pool); "
                    "validate: drive them from the validation starts, where an option is decided (dirl.learn.validate)")
     p.add_argument("runs", nargs="*", metavar="RUN", help="pool, validate: dirl.train run folders "
-                   "(validate: also RUN/rl/latest.pt, a run's final actor in place of its best.pt)")
+                   "(validate: also RUN/rl/latest.pt or RUN/rl/tests/<test>.pt, that checkpoint in place of its best.pt)")
     p.add_argument("--against", nargs="+", default=[], metavar="RUN",
                    help="pool, validate: run folders paired with RUN... in order (first - second, start by start)")
     p.add_argument("--quick", action="store_true", help="tiny budgets (a few minutes; CI runs this)")

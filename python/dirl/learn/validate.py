@@ -20,10 +20,10 @@ digest of its weights, and reused. Per track, over the runs:
   by run in the order given, start by start (first - second), the same way.
 
 A RUN may also name another checkpoint of a run folder, `RUN/rl/latest.pt` (the final actor)
-or `RUN/rl/tests/<test>.pt` (the weights of test drive <test> of its tests.csv), which then drives in place
-of its best.pt: `validate RUN/rl/latest.pt --against RUN` decides
-between two ways of choosing a run's policy. Each run's row also gives where its checkpoint was
-taken and its selection figures.
+or `RUN/rl/tests/<test>.pt` (the weights of test drive <test> of its tests.csv), which then
+drives in place of its best.pt: `validate RUN/rl/latest.pt --against RUN` decides between two
+ways of choosing a run's policy. Each run's row also gives where its checkpoint was taken and
+its selection figures.
 """
 from __future__ import annotations
 
@@ -97,7 +97,7 @@ def drive_run(run: str | Path, il: bool = True) -> list[dict]:
     name = cfg.run.algo if file.name == "best.pt" else f"{cfg.run.algo}@{file.stem}"
     out = []
     for track in cfg.test_tracks:
-        entry = {"run": run.name if file.name == "best.pt" else f"{run.name}/{file.stem}", "track": track_label(track),
+        entry = {"run": run.name if file.name == "best.pt" else str(file.relative_to(run.parent)), "track": track_label(track),
                  "algo": cfg.run.algo, "reward": cfg.run.reward,
                  "policy": _drive(run, track, name, policy, k, file, cfg), "best": chosen, "il": None}
         if il and il_net is not None:
