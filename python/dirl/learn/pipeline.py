@@ -118,11 +118,11 @@ def rl_stage(cfg: TrainConfig, run: Path, il_net, bar: Bar):
         """A greedy test drive; the best so far on the selection starts (`checkpoint_score`) is
         kept in best.pt (learner's thread: the weights are those tested)."""
         ev = {k: v for k, v in drive_test(cfg, learner.policy()).items() if k != "trajectory"}
-        save_checkpoint(rl / "tests" / f"{len(st.tests)}.pt", {"format": RL_FORMAT, "algo": cfg.run.algo,
-                        "learner": learner.state(), "env_steps": st.collector.steps, "tests": [], "test": ev})
+        ck = {**state_dict(), "test": ev}
+        save_checkpoint(rl / "tests" / f"{len(st.tests)}.pt", {k: ck[k] for k in ("format", "algo", "learner", "env_steps", "test")})
         if best[0] is None or checkpoint_score(ev) > best[0]:
             best[0] = checkpoint_score(ev)
-            save_checkpoint(rl / "best.pt", {**state_dict(), "test": ev})
+            save_checkpoint(rl / "best.pt", ck)
         bar("test", {"env_steps": st.collector.steps, "episodes": len(st.collector.episodes), **ev})
         return ev
 
