@@ -8,7 +8,7 @@ used it, from which `--resume` rebuilds the run.
 
     cfg = TrainConfig()                                  # the defaults: DIRL on dirl-speedway
     cfg = load_file("my.toml")                           # a file over the defaults
-    cfg = replace(cfg, rl=replace(cfg.rl, steps=80_000))
+    cfg = replace(cfg, rl=replace(cfg.rl, steps=40_000))
     save_file(cfg, "run/config.toml"); assert load_file("run/config.toml") == cfg
 """
 from __future__ import annotations
@@ -130,7 +130,7 @@ class ILConfig:
 class RLConfig:
     """The RL stage: DDPG, DIRL or AMDDPG from images (docs/learning.md has the formulas)."""
 
-    steps: int = 80_000
+    steps: int = 160_000
     """Environment steps (actions), summed over cars."""
     episodes: int = 0
     """Also stop after this many finished training episodes (0: no limit)."""
@@ -192,7 +192,7 @@ class RLConfig:
     """amddpg: sub-policies, trained as one batched computation."""
     max_episode_steps: int = 300
     """Training episodes are truncated after this many actions (12 s at k = 2: with 32 cars and
-    80,000 env steps each car starts about eight times, from rest, as every test drive does)."""
+    160,000 env steps each car starts about sixteen times, from rest, as every test drive does)."""
     random_start: bool = True
     """Training episodes start at random points of the track."""
 

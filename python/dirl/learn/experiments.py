@@ -10,7 +10,7 @@ DDPG-features and AMDDPG (the frozen IL encoder, a random actor), DIRL (the IL a
 `dirl-no-anchor`, DIRL without its pull towards the IL actor (an ablation: the anchor is DIRL's
 own addition, not the paper's). On the first track also DIRL with eq6. Every RL run has the
 same settings (`--config FILE`, a `dirl.train` file, over the defaults; the same exploration
-noise for all) and budget (`--steps`, 80,000 env steps): they differ only in what the paper
+noise for all) and budget (`--steps`, 160,000 env steps): they differ only in what the paper
 compares, the encoder and the actor's initialisation, and in the anchor for DIRL.
 
 Every policy is evaluated by `dirl.learn.evaluate`'s protocol (docs/learning.md): the same 32
@@ -98,7 +98,7 @@ EXPERIMENT_OWNED = ("run.algo", "run.track", "run.seed", "run.reward", "rl.steps
                     "run.progress", "eval.il", "eval.reference")
 """What the experiment sets for each run itself; `--config` may not."""
 PAPER_STEPS = TrainConfig().rl.steps
-"""RL env steps of a run in `paper` unless `--steps`: `dirl.train`'s budget (80,000). With the
+"""RL env steps of a run in `paper` unless `--steps`: `dirl.train`'s budget (160,000). With the
 defaults DIRL dips below its IL policy in its first 10,000-20,000 env steps (docs/history.md)."""
 
 
